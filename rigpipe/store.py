@@ -553,6 +553,36 @@ class Store:
         t = self.table(name)
         return {c: t.column(c).to_numpy() for c in t.column_names}
 
+    def read_range(self, name: str, start_ns: int | None = None, stop_ns: int | None = None,
+                   columns: list[str] | None = None) -> dict[str, np.ndarray]:
+        """The rows of a channel with ``start_ns <= time_ns < stop_ns`` (int64 device ns; None: open
+        end) as numpy arrays, reading only the Parquet row groups whose ``time_ns`` statistics
+        overlap the range (a store's channels are sorted by time), so a block of a long recording
+        costs memory in proportion to the block, not the recording. ``columns`` default: all
+        (``time_ns`` is always included)."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        pf = pq.ParquetFile(self.path / self._entry(name)["file"])
+        names = pf.schema_arrow.names
+        cols = names if columns is None else ["time_ns"] + [c for c in columns if c != "time_ns"]
+        ti = names.index("time_ns")
+        lo = None if start_ns is None else int(start_ns)
+        hi = None if stop_ns is None else int(stop_ns)
+        groups = []
+        for g in range(pf.metadata.num_row_groups):
+            st = pf.metadata.row_group(g).column(ti).statistics
+            if st is not None and st.has_min_max:
+                if (hi is not None and int(st.min) >= hi) or (lo is not None and int(st.max) < lo):
+                    continue
+            groups.append(g)
+        tab = pf.read_row_groups(groups, columns=cols) if groups else pf.schema_arrow.empty_table().select(cols)
+        t = tab.column("time_ns").to_numpy()
+        a = 0 if lo is None else int(np.searchsorted(t, lo, side="left"))
+        b = t.size if hi is None else int(np.searchsorted(t, hi, side="left"))
+        tab = tab.slice(a, b - a)
+        return {c: tab.column(c).to_numpy() for c in cols if isinstance(tab.column(c), (pa.ChunkedArray, pa.Array))}
+
     def meta(self, name: str) -> dict:
         """Summary, clean-up counts, unit, calibration and source details of a channel."""
         import pyarrow.parquet as pq
