@@ -281,14 +281,26 @@ def angle_positions(angle: np.ndarray, samples_per_rev: int, *, name: str = "sig
     if np.any(np.diff(angle) <= 0):
         raise InputError(f"{name}: shaft angle not increasing; cannot resample to the angle domain")
     two_pi = 2 * np.pi
-    a0 = math.ceil(angle[0] / two_pi) * two_pi
+    m0 = math.ceil(angle[0] / two_pi)
+    a0 = m0 * two_pi
     revs = int(math.floor((angle[-1] - a0) / two_pi))
     if revs < 1:
         raise InputError(f"{name}: less than one whole revolution "
                          f"({(angle[-1] - angle[0]) / two_pi:.2f} rev) for angle-domain resampling")
-    theta = a0 + np.arange(revs * samples_per_rev, dtype=np.float64) * (two_pi / samples_per_rev)
+    theta = revolution_angles(m0, revs, samples_per_rev)
     pos = np.interp(theta, angle, np.arange(angle.size, dtype=np.float64))
     return theta - a0, pos
+
+
+def revolution_angles(first_rev: int, revs: int, samples_per_rev: int) -> np.ndarray:
+    """The uniform shaft angles of revolutions ``first_rev .. first_rev + revs − 1``:
+    ``2π·m + k·2π/samples_per_rev`` (rad, k = 0 .. samples_per_rev − 1), revolution by revolution.
+
+    Each angle depends only on (m, k), never on where the record starts, so a block of a long
+    record gives bit for bit the angles of the whole record (:mod:`rigpipe.signal.accumulate`)."""
+    m = np.arange(first_rev, first_rev + revs, dtype=np.float64) * (2 * np.pi)
+    k = np.arange(samples_per_rev, dtype=np.float64) * (2 * np.pi / samples_per_rev)
+    return (m[:, None] + k[None, :]).ravel()
 
 
 def sample_at(x: np.ndarray, pos: np.ndarray) -> np.ndarray:

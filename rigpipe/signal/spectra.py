@@ -66,8 +66,7 @@ def welch_segments(x: np.ndarray, fs: float, resolution_hz: float, *, window: st
     segs = [(0, x.size)] if not segments else [(int(a), int(b)) for a, b in segments]
     longest = max(b - a for a, b in segs)
     nper = segment_length(fs, resolution_hz, longest, name=name)
-    nover = int(overlap * nper)
-    step = max(nper - nover, 1)
+    _, nover, step = welch_lattice(fs, resolution_hz, overlap)
     parts = []
     for a, b in segs:
         n = b - a
@@ -79,6 +78,15 @@ def welch_segments(x: np.ndarray, fs: float, resolution_hz: float, *, window: st
     if len(parts) == 1:
         return f, parts[0][0]
     return f, sum(p * k for p, k in parts) / sum(k for _, k in parts)
+
+
+def welch_lattice(fs: float, resolution_hz: float, overlap: float) -> tuple[int, int, int]:
+    """(n_perseg, n_overlap, step) of the Welch windows for a bin spacing: window k of a contiguous
+    segment starting at sample a covers [a + k·step, a + k·step + n_perseg) (as
+    :func:`scipy.signal.welch` places them; shared with :mod:`rigpipe.signal.accumulate`)."""
+    nper = max(_fast_len(fs, resolution_hz), 8)
+    nover = int(overlap * nper)
+    return nper, nover, max(nper - nover, 1)
 
 
 def peak_near(f: np.ndarray, amp: np.ndarray, f0: float, search_bins: int = 2) -> tuple[float, float]:
