@@ -190,3 +190,196 @@ def test_harmonics_and_noise_floor_from_accumulated_spectra():
     nf = acc.noise_floor(p, mom, MESH, 2000.0, shaft_hz={"pinion": 13.1})
     assert nf["empirical"] == pytest.approx(emp, rel=RTOL)
     assert nf["snr_db"] == pytest.approx(noise.snr_db(met.summary(x)["rms"], emp), rel=RTOL)
+
+
+# --------------------------------------------------------------------------- TSA and order spectrum
+SHAFT = 13.1                                  # Hz, pinion
+SPR = int(2 * round(FS / SHAFT / 2))          # samples per revolution as derive chooses them
+
+
+def _shaft_record(n=60_000, gap_at=21_000, seed=7):
+    """Signal and pinion angle on the grid, with a gap at ``gap_at`` (the time and the angle jump,
+    as the concatenated derived record of two segments does), a large absolute angle (long run)
+    and a ±0.4 % speed fluctuation."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / FS
+    t[gap_at:] += 0.7317
+    theta = 2 * np.pi * SHAFT * t + 0.004 * np.sin(2 * np.pi * 1.3 * t) * 2 * np.pi + 98_765.4321
+    x = 1e-6 * (np.sin(3 * theta) + 0.3 * np.sin(47 * theta + 0.2)) + 0.3e-6 * rng.standard_normal(n)
+    return x, theta, [(0, gap_at), (gap_at, n)]
+
+
+def _whole_angle_domain(x, theta, segs):
+    """The angle-domain record as rigpipe.derive builds it (per segment, whole revolutions)."""
+    parts = []
+    for a, b in segs:
+        _, pos = resample.angle_positions(theta[a:b], SPR)
+        parts.append(resample.sample_at(x[a:b], pos))
+    return parts
+
+
+def test_tsa_equals_whole_record_over_gaps_and_workers():
+    rng = np.random.default_rng(13)
+    x, theta, segs = _shaft_record()
+    truth, R = spectra.tsa(np.concatenate(_whole_angle_domain(x, theta, segs)), SPR)
+    workers = [acc.TSA(SPR, segs) for _ in range(2)]
+    blocks = _blocks(0, x.size, rng, 15, int(SPR * 1.02) + 8)
+    for j, i in enumerate(rng.permutation(len(blocks))):
+        a, b, own = blocks[i]
+        workers[j % 2].add(x[a:b], theta[a:b], a, own=own)
+    av, R2 = workers[0].merge(workers[1]).result()
+    assert R2 == R
+    # summation order only (R ≈ 40 revolutions); relative to the signal's amplitude
+    np.testing.assert_allclose(av, truth, rtol=0, atol=RTOL * np.max(np.abs(x)))
+
+
+def test_tsa_sequential_blocks_and_missing_overlap():
+    rng = np.random.default_rng(17)
+    x, theta, segs = _shaft_record()
+    truth, R = spectra.tsa(np.concatenate(_whole_angle_domain(x, theta, segs)), SPR)
+    t = acc.TSA(SPR, segs)
+    for a, b, _ in _blocks(0, x.size, rng, 9, 2 * SPR):
+        t.add(x[a:b], theta[a:b], a)
+    np.testing.assert_allclose(t.result()[0], truth, rtol=0, atol=RTOL * np.max(np.abs(x)))
+    short = acc.TSA(SPR, segs)
+    for a, b, own in _blocks(0, x.size, rng, 9, 0):          # no overlap: revolutions across cuts lost
+        short.add(x[a:b], theta[a:b], a, own=own)
+    with pytest.raises(ValueError, match="not counted"):
+        short.result()
+    with pytest.raises(InputError, match="every segment's length"):
+        acc.TSA(SPR, None)
+
+
+def test_tsa_block_ends_on_a_stencil():
+    """Blocks that end one sample short of a revolution's last interpolation stencil, and then
+    exactly on it: the short block must leave the revolution to the next one (no clipped stencil)."""
+    x, theta, segs = _shaft_record()
+    truth, R = spectra.tsa(np.concatenate(_whole_angle_domain(x, theta, segs)), SPR)
+    _, pos = resample.angle_positions(theta[:segs[0][1]], SPR)
+    last = np.floor(pos.reshape(-1, SPR)[:, -1]).astype(int) + 2        # the last sample each revolution uses
+    for short in (0, 1):
+        t = acc.TSA(SPR, segs)
+        a = 0
+        for r in (2, 5, 9):
+            e = last[r] + 1 - short
+            t.add(x[a:e], theta[a:e], a)
+            a = e - 2 * SPR
+        t.add(x[a:], theta[a:], a)
+        np.testing.assert_allclose(t.result()[0], truth, rtol=0, atol=RTOL * np.max(np.abs(x)))
+    # a block starting ON revolution 4's first position lacks the sample before it (its stencil):
+    # it must leave revolution 4 to the block that starts earlier (and also holds revolution 3), added after it
+    first = np.floor(pos.reshape(-1, SPR)[:, 0]).astype(int)
+    t = acc.TSA(SPR, segs)
+    t.add(x[:first[4]], theta[:first[4]], 0)
+    t.add(x[first[4]:], theta[first[4]:], first[4])
+    t.add(x[first[3] - 3:first[6]], theta[first[3] - 3:first[6]], first[3] - 3)
+    np.testing.assert_allclose(t.result()[0], truth, rtol=0, atol=RTOL * np.max(np.abs(x)))
+
+
+def test_order_spectrum_equals_whole_record():
+    rng = np.random.default_rng(19)
+    x, theta, segs = _shaft_record()
+    parts = _whole_angle_domain(x, theta, segs)
+    bounds = np.cumsum([0] + [p.size for p in parts])
+    o0, truth = spectra.order_spectrum(np.concatenate(parts), SPR, 0.25,
+                                       segments=list(zip(bounds[:-1], bounds[1:])))
+    probe = acc.OrderSpectrum(SPR, 0.25, segs)
+    need = int((probe.needs_overlap_revolutions + 0.05) * SPR * 1.01) + 8
+    blocks = _blocks(0, x.size, rng, 11, need)
+    workers = [acc.OrderSpectrum(SPR, 0.25, segs) for _ in range(2)]
+    for j, (a, b, own) in enumerate(blocks):            # in order, each block told its segment's start angle
+        seg = next(s for s in segs if s[0] <= a < s[1])
+        workers[j % 2].add(x[a:b], theta[a:b], a, own=own, first_angle=theta[seg[0]])
+    o, amp = workers[0].merge(workers[1]).result()
+    np.testing.assert_array_equal(o, o0)
+    np.testing.assert_allclose(amp, truth, rtol=RTOL, atol=0)
+    # independent: the 47th-order line of 0.3 µm (flat-top, < 0.1 % scalloping + noise)
+    assert amp[np.argmin(np.abs(o - 47))] == pytest.approx(0.3e-6, rel=0.02)
+
+
+# --------------------------------------------------------------------------- speed bins
+def test_speed_binned_rms_equals_whole_record():
+    rng = np.random.default_rng(37)
+    n = 100_001
+    speed = 900 + 250 * np.linspace(0, 1, n) ** 1.7 + rng.normal(0, 3, n)     # a run-up
+    x = _signal(n) * (speed / 1000) ** 2
+    truth = met.speed_binned_rms(x, speed, 10)
+    first = acc.Moments()
+    for s in np.array_split(speed, 7):
+        first.add(s)                                               # first pass: the speed range
+    edges = acc.speed_bin_edges(10, first.min, first.max)
+    b = [acc.SpeedBinnedRMS(edges) for _ in range(2)]
+    cuts = np.concatenate(([0], _cuts(n, rng, 19), [n]))
+    for j in range(cuts.size - 1):
+        b[j % 2].add(x[cuts[j]:cuts[j + 1]], speed[cuts[j]:cuts[j + 1]])
+    got = b[0].merge(b[1]).result()
+    np.testing.assert_array_equal(got["count"], truth["count"])
+    np.testing.assert_allclose(got["speed_lo"], truth["speed_lo"], rtol=RTOL)
+    np.testing.assert_allclose(got["mean"], truth["mean"], rtol=RTOL)
+    np.testing.assert_allclose(got["rms"], truth["rms"], rtol=RTOL)
+
+
+# --------------------------------------------------------------------------- trends
+def test_trend_row_recovers_an_untuned_sine_off_bin():
+    """617.3 Hz at 1.37 µm (+ 2nd harmonic 0.41 µm, a sideband, a static value, noise) over an
+    interval of 0.0731 s: 45.1 periods, not a whole number of DFT bins; times since an epoch origin."""
+    fs = 25_600.0
+    origin_s = 1.7e9 % 86_400                                     # a time of day, as a device clock gives
+    t = origin_s + np.arange(int(0.0731 * fs)) / fs
+    rng = np.random.default_rng(53)
+    ph = 2 * np.pi * MESH * t
+    x = 4.3e-5 + 1.37e-6 * np.sin(ph + 0.9) + 0.41e-6 * np.cos(2 * ph - 0.4)
+    x = x + 0.05e-6 * np.sin(2 * np.pi * (MESH + 13.1 * 5) * t) + 1e-9 * rng.standard_normal(t.size)
+    speeds = {"pinion_speed_rpm": np.full(t.size, MESH * 60 / 47)}
+    row = acc.trend_row(t, {"te_m": x}, harmonics=3, mesh_hz=MESH, speeds=speeds, scalar_means={"torque": 512.5})
+    assert row["te_m_h1"] == pytest.approx(1.37e-6, rel=2e-4)     # the sideband's Hann leakage (Δ ≈ 4.8 bins)
+    assert row["te_m_h2"] == pytest.approx(0.41e-6, rel=2e-3)
+    assert row["te_m_h3"] < 2e-9
+    truth_rms = math.sqrt((1.37e-6 ** 2 + 0.41e-6 ** 2 + 0.05e-6 ** 2) / 2)
+    assert row["te_m_rms"] == pytest.approx(truth_rms, rel=2e-2)  # 45 periods: not a whole number of cycles
+    assert row["t_start_s"] == t[0] and row["t_end_s"] == pytest.approx(t[-1] + 1 / fs, rel=1e-15)
+    assert row["time_s"] == pytest.approx((t[0] + t[-1] + 1 / fs) / 2, rel=1e-15)
+    assert row["pinion_speed_rpm"] == pytest.approx(MESH * 60 / 47) and row["torque_mean"] == 512.5
+    # the same from the mesh phase (order tracking: z_p × pinion angle)
+    row2 = acc.trend_row(t, {"te_m": x}, harmonics=3, mesh_phase=ph)
+    assert row2["te_m_h1"] == pytest.approx(row["te_m_h1"], rel=1e-9)
+    with pytest.raises(InputError, match="less than one mesh period"):
+        acc.trend_row(t[:30], {"te_m": x[:30]}, harmonics=3, mesh_hz=MESH)
+
+
+def test_trends_over_blocks_equal_one_row_per_interval():
+    """Trends taken in uneven blocks give, per 0.25 s interval, the trend row of that interval,
+    also where the amplitude and the speed drift (run-in) and across a gap."""
+    fs = 20_000.0
+    n = 40_000
+    rng = np.random.default_rng(59)
+    t = np.arange(n) / fs + 3.0
+    t[23_000:] += 0.5                                   # a gap of 0.5 s
+    f = MESH * (1 + 0.01 * (t - 3.0))                   # slow speed drift
+    ph = 2 * np.pi * np.cumsum(f) / fs
+    amp = 1.37e-6 * (1 + 0.2 * (t - 3.0))
+    x = amp * np.sin(ph) + 0.1e-6 * rng.standard_normal(n)
+    speed = f * 60 / 47
+    tr = [acc.Trends(2, interval_s=0.25) for _ in range(2)]
+    cuts = np.concatenate(([0], _cuts(n, rng, 13), [n]))
+    for j in range(cuts.size - 1):
+        a, b = cuts[j], cuts[j + 1]
+        tr[j % 2].add(t[a:b], {"te_m": x[a:b]}, mesh_phase=ph[a:b], speeds={"pinion_speed_rpm": speed[a:b]})
+    tr[0].add_scalar("oil_temperature", np.arange(3.0, 5.5, 0.1), 313.15 + np.arange(25) * 0.01)
+    res = tr[0].merge(tr[1]).result()
+    rows = res["rows"]
+    j = np.floor(t / 0.25).astype(int)
+    assert [r["t_start_s"] for r in rows] == pytest.approx([t[j == k][0] for k in np.unique(j)], rel=1e-15)
+    assert res["short_intervals"] == 0
+    for r in rows:
+        m = (t >= r["t_start_s"]) & (t < r["t_end_s"] - 1e-9)
+        assert m.sum() == 5000 or m.sum() < 5000 and r["t_end_s"] - r["t_start_s"] < 0.25
+        if m.sum() == 5000:                               # a whole interval: the trend row of its samples
+            one = acc.trend_row(t[m], {"te_m": x[m]}, harmonics=2, mesh_phase=ph[m],
+                                speeds={"pinion_speed_rpm": speed[m]})
+            for key in ("te_m_rms", "te_m_h1", "te_m_h2", "pinion_speed_rpm"):
+                assert r[key] == pytest.approx(one[key], rel=1e-9), key
+        # independent truth: the amplitude at the interval's centre (linear drift)
+        assert r["te_m_h1"] == pytest.approx(1.37e-6 * (1 + 0.2 * (r["time_s"] - 3.0)), rel=2e-2)
+    temps = [r.get("oil_temperature_mean") for r in rows]
+    assert temps[0] == pytest.approx(313.15 + 0.01 * 1, abs=1e-9)       # 3.0, 3.1, 3.2 → mean 3.1 s

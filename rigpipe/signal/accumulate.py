@@ -368,3 +368,539 @@ def noise_floor(psd: PSD, moments: Moments, mesh_hz: float, cutoff_hz: float, **
     f, p = psd.result()
     emp = noise.empirical_floor(f, p, mesh_hz, cutoff_hz, **kw)
     return {"empirical": emp, "snr_db": noise.snr_db(moments.result()["rms"], emp)}
+
+
+# --------------------------------------------------------------------------- revolutions (TSA, orders)
+def _block_revolutions(x, angle, start, segs, m0s, samples_per_rev, name):
+    """The whole revolutions of one block that equal the whole record's, segment by segment.
+
+    For each segment ``i`` meeting the block yields ``(i, m, xt, first, at_start, at_end, m_lo, m_hi)``:
+    ``m`` the absolute revolution numbers (θ from 2π·m) that this block computes exactly as
+    :func:`rigpipe.signal.resample.angle_positions` + :func:`~rigpipe.signal.resample.sample_at`
+    on the whole segment would, ``xt`` their angle-domain samples (rows), ``first`` the record index
+    of the first sample each revolution uses (its first 4-point stencil; for ownership),
+    ``m_lo``/``m_hi`` the revolutions the segment has (known for the segment's first/last block).
+
+    Bit-for-bit equality: the angles come from ``resample.revolution_angles`` (a function of (m, k)
+    only); the positions are interpolated against segment-relative sample numbers (the same
+    floats as the whole segment's); a revolution is kept only when every 4-point stencil of
+    ``sample_at`` lies in the block with the same end clipping as in the whole segment."""
+    x = np.asarray(x, dtype=np.float64)
+    angle = np.asarray(angle, dtype=np.float64)
+    if angle.shape != x.shape:
+        raise InputError(f"{name}: {x.size} samples but {angle.size} shaft angles in the block at sample {start}")
+    end = start + x.size
+    for i, a, b in _overlapping(segs, start, end):
+        s0, s1 = max(a, start), min(b, end)
+        if s1 - s0 < 4:
+            continue
+        xs, an = x[s0 - start:s1 - start], angle[s0 - start:s1 - start]
+        if np.any(np.diff(an) <= 0):
+            raise InputError(f"{name}: shaft angle not increasing in the block at sample {start}; cannot "
+                             f"resample to the angle domain")
+        off, n_seg = s0 - a, int(b - a)
+        at_start, at_end = s0 == a, s1 == b
+        m_lo = math.ceil(an[0] / _TWO_PI)
+        if not at_start and m_lo * _TWO_PI < an[0]:
+            m_lo += 1                     # (rounding) θ before the block's first sample: an earlier block's
+        m0 = m0s.get(i, m_lo)
+        m_hi = m0 + int(math.floor((an[-1] - m0 * _TWO_PI) / _TWO_PI))
+        if m_hi <= m_lo:
+            yield i, np.zeros(0, np.int64), np.zeros((0, samples_per_rev)), np.zeros(0, np.int64), \
+                at_start, at_end, m_lo, m_hi
+            continue
+        theta = resample.revolution_angles(m_lo, m_hi - m_lo, samples_per_rev)
+        pos = np.interp(theta, an, np.arange(off, off + an.size, dtype=np.float64))
+        ig = np.floor(pos).astype(np.int64)
+        same = np.clip(ig, 1, n_seg - 3) == np.clip(ig - off, 1, an.size - 3) + off
+        ok = same.reshape(-1, samples_per_rev).all(axis=1)
+        m = np.arange(m_lo, m_hi, dtype=np.int64)[ok]
+        p = pos.reshape(-1, samples_per_rev)[ok]
+        xt = resample.sample_at(xs, p.ravel() - off).reshape(-1, samples_per_rev)
+        first = a + np.clip(np.floor(p[:, 0]).astype(np.int64), 1, n_seg - 3) - 1     # its stencil's first sample
+        yield i, m, xt, first, at_start, at_end, m_lo, m_hi
+
+
+class _Revolutions:
+    """Shared state of the per-revolution accumulators: segments, the revolutions counted, and
+    each segment's first and last revolution (from its first and last block)."""
+
+    def __init__(self, samples_per_rev: int, segments, name: str):
+        if int(samples_per_rev) < 4:
+            raise InputError(f"{name}: {samples_per_rev} samples per revolution; need at least 4")
+        self.samples_per_rev, self.name = int(samples_per_rev), name
+        self.segments = _check_segments(segments, name)
+        if self.segments[-1][1] == math.inf:
+            raise InputError(f"{name}: the angle domain needs every segment's length (the last revolution "
+                             f"is interpolated with the end clipping of the whole segment)")
+        self._revs: dict[int, set[int]] = {}
+        self._m0: dict[int, int] = {}
+        self._mend: dict[int, int] = {}
+
+    def _take(self, x, angle, start, own):
+        """[(segment, revolution numbers, angle-domain rows, counted here)] of one block: every
+        revolution the block computes exactly, and which of them it counts (ownership applied)."""
+        out = []
+        for i, m, xt, first, at_start, at_end, m_lo, m_hi in _block_revolutions(
+                x, angle, int(start), self.segments, self._m0, self.samples_per_rev, self.name):
+            if at_start:
+                self._m0[i] = m_lo
+            if at_end:
+                self._mend[i] = m_hi
+            seen = self._revs.setdefault(i, set())
+            if own is None:
+                keep = np.array([r not in seen for r in m.tolist()], dtype=bool)
+            else:
+                keep = (first >= int(own[0])) & (first < int(own[1]))
+                dup = seen.intersection(m[keep].tolist())
+                if dup:
+                    raise ValueError(f"{self.name}: revolution {min(dup)} counted twice (owned ranges overlap)")
+            seen.update(m[keep].tolist())
+            out.append((i, m, xt, keep))
+        return out
+
+    def _merge_revs(self, other):
+        if (self.samples_per_rev, self.segments) != (other.samples_per_rev, other.segments):
+            raise ValueError(f"{self.name}: cannot merge revolution accumulators with different parameters")
+        for i, s in other._revs.items():
+            mine = self._revs.setdefault(i, set())
+            if mine & s:
+                raise ValueError(f"{self.name}: revolution {min(mine & s)} counted by both accumulators")
+            mine |= s
+        self._m0.update(other._m0)
+        self._mend.update(other._mend)
+
+    def _check(self):
+        for i, (a, b) in enumerate(self.segments):
+            if i not in self._m0 or i not in self._mend:
+                raise ValueError(f"{self.name}: segment {i} [{a}, {b}): no block held its "
+                                 f"{'first' if i not in self._m0 else 'last'} sample")
+            want = set(range(self._m0[i], self._mend[i]))
+            got = self._revs.get(i, set())
+            if got != want:
+                miss = sorted(want - got)
+                raise ValueError(f"{self.name}: segment {i}: {len(miss)} revolution(s) not counted"
+                                 f"{f', the first {miss[0]}' if miss else ''} (blocks must carry "
+                                 f"a revolution and 4 samples of overlap beyond what they own)")
+
+
+class TSA(_Revolutions):
+    """Time-synchronous average (:func:`rigpipe.signal.spectra.tsa` of the angle-domain record that
+    ``resample.angle_positions`` + ``sample_at`` give per segment, as :func:`rigpipe.derive.derive`
+    builds it), accumulated revolution by revolution:
+
+        TSA(θ_k) = (1/R) Σ_r x(θ_k + 2π r)   (McFadden, Mech. Syst. Signal Process. 1, 1987)
+
+    as a running sum per angular position and the revolution count R. Revolution m is the
+    shaft angle [2π·m, 2π·(m + 1)); a block computes the revolutions lying whole in it (with the
+    interpolation stencil), so blocks must overlap by one revolution plus 4 samples.
+    ``segments``: the record's contiguous segments (an int n for one of n samples; every
+    length must be known)."""
+
+    def __init__(self, samples_per_rev: int, segments, *, name: str = "signal"):
+        super().__init__(samples_per_rev, segments, name)
+        self._sum = np.zeros(self.samples_per_rev)
+        self.revolutions = 0
+
+    def add(self, x: np.ndarray, angle: np.ndarray, start: int = 0, *,
+            own: tuple[int, int] | None = None) -> "TSA":
+        """Take block ``x`` with its shaft angle ``angle`` (rad, increasing), first sample = record
+        sample ``start``; ``own``: count only the revolutions whose first sample used (the first
+        interpolation stencil's, one before the revolution's start) lies in [own[0], own[1])."""
+        for _, _, xt, keep in self._take(x, angle, start, own):
+            if keep.any():
+                self._sum += xt[keep].sum(axis=0)
+                self.revolutions += int(keep.sum())
+        return self
+
+    def merge(self, other: "TSA") -> "TSA":
+        self._merge_revs(other)
+        self._sum += other._sum
+        self.revolutions += other.revolutions
+        return self
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Angle of each TSA sample within the revolution (rad)."""
+        return np.arange(self.samples_per_rev) * (_TWO_PI / self.samples_per_rev)
+
+    def result(self, *, check: bool = True) -> tuple[np.ndarray, int]:
+        """(average over one revolution, R), as ``spectra.tsa``; R < 2 is its InputError."""
+        if self.revolutions < 2:
+            raise InputError(f"{self.name}: {self.revolutions} whole revolution(s); a synchronous average "
+                             f"needs at least 2")
+        if check:
+            self._check()
+        return self._sum / self.revolutions, self.revolutions
+
+
+class OrderSpectrum(_Revolutions):
+    """:func:`rigpipe.signal.spectra.order_spectrum` of the angle-domain record (per segment, as
+    :func:`rigpipe.derive.derive` builds it), accumulated: the angle-domain samples of each block's
+    whole revolutions go into a Welch accumulator per segment whose window lattice starts at the
+    segment's first whole revolution m₀ — so the segment's first block (or ``first_angle``, the
+    angle of its first sample) must be known before a later block of that segment is added.
+
+    Blocks must overlap by ``needs_overlap_revolutions`` revolutions (+ 4 samples) beyond the
+    revolutions they own. Mean Welch averaging (order_spectrum's)."""
+
+    def __init__(self, samples_per_rev: int, resolution_orders: float = 0.25, segments=None, *,
+                 window: str = "flattop", name: str = "signal"):
+        super().__init__(samples_per_rev, segments, name)
+        self.resolution_orders, self.window = float(resolution_orders), window
+        self._welch: dict[int, Welch] = {}
+
+    def _new_welch(self) -> Welch:
+        return Welch(float(self.samples_per_rev), self.resolution_orders, window=self.window,
+                     scaling="spectrum", segments=None, name=self.name)
+
+    @property
+    def needs_overlap_revolutions(self) -> int:
+        """Whole revolutions a block must hold beyond the last revolution it owns."""
+        return 1 + math.ceil((self._new_welch().nperseg - 1) / self.samples_per_rev)
+
+    def add(self, x: np.ndarray, angle: np.ndarray, start: int = 0, *, own: tuple[int, int] | None = None,
+            first_angle: float | None = None) -> "OrderSpectrum":
+        """Take block ``x`` with shaft angle ``angle``, first sample = record sample ``start``;
+        ``own`` as in :class:`TSA` (the Welch windows starting in an owned revolution are this
+        block's); ``first_angle``: the angle at the first sample of the block's segment, when
+        that segment's first block has not been added to this accumulator."""
+        start = int(start)
+        if first_angle is not None:
+            for i, _, _ in _overlapping(self.segments, start, start + np.size(x)):
+                self._m0.setdefault(i, math.ceil(float(first_angle) / _TWO_PI))
+        spr = self.samples_per_rev
+        for i, m, xt, keep in self._take(x, angle, start, own):
+            if m.size == 0:
+                continue
+            if i not in self._m0:
+                raise ValueError(f"{self.name}: the block at sample {start} needs its segment's first revolution: "
+                                 f"add the segment's first block first or pass first_angle=")
+            w = self._welch.setdefault(i, self._new_welch())
+            owned = m[keep]
+            for run in np.split(np.arange(m.size), np.flatnonzero(np.diff(m) != 1) + 1):
+                j0 = (int(m[run[0]]) - self._m0[i]) * spr
+                if own is None:
+                    w.add(xt[run].ravel(), j0)
+                elif owned.size:
+                    w.add(xt[run].ravel(), j0, own=((int(owned[0]) - self._m0[i]) * spr,
+                                                    (int(owned[-1]) + 1 - self._m0[i]) * spr))
+        return self
+
+    def merge(self, other: "OrderSpectrum") -> "OrderSpectrum":
+        self._merge_revs(other)
+        for i, w in other._welch.items():
+            if i in self._welch:
+                self._welch[i].merge(w)
+            else:
+                self._welch[i] = w
+        return self
+
+    def result(self, *, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(orders, peak amplitude): ``spectra.order_spectrum`` of the whole angle-domain record."""
+        if check:
+            self._check()
+        if not any(len(r) for r in self._revs.values()):
+            raise InputError(f"{self.name}: less than one whole revolution in every segment for angle-domain "
+                             f"resampling")
+        parts = []
+        longest = 0
+        for i in sorted(self._welch):
+            w = self._welch[i]
+            longest = max(longest, len(self._revs.get(i, ())) * self.samples_per_rev)
+            if w.window_count():
+                f, p = w.result(check=check)
+                parts.append((p, w.window_count()))
+        if not parts:
+            spectra.segment_length(float(self.samples_per_rev), self.resolution_orders, longest, name=self.name)
+        p = parts[0][0] if len(parts) == 1 else sum(p * k for p, k in parts) / sum(k for _, k in parts)
+        return f, np.sqrt(2.0 * p)
+
+
+# --------------------------------------------------------------------------- speed bins
+def speed_bin_edges(bins: int | np.ndarray, speed_min: float, speed_max: float) -> np.ndarray:
+    """Bin edges of :func:`rigpipe.signal.metrics.speed_binned_rms` for a speed range: with
+    ``bins`` an int, ``numpy.histogram_bin_edges`` over [speed_min, speed_max] — the whole-record
+    edges when these are the record's speed extremes (e.g. ``Moments`` of the speed, a first
+    pass); explicit edges are returned as they are."""
+    if np.isscalar(bins):
+        return np.histogram_bin_edges(np.array([speed_min, speed_max], dtype=np.float64), bins=int(bins))
+    return np.asarray(bins, dtype=np.float64)
+
+
+class SpeedBinnedRMS:
+    """:func:`rigpipe.signal.metrics.speed_binned_rms` accumulated: per speed bin the count, the
+    mean and M₂ = Σ (x − x̄_bin)², combined exactly (Chan, Golub & LeVeque 1979; Pébay 2008
+    eq. (2.1)); ``edges`` fixed up front (:func:`speed_bin_edges`). Samples are independent, so
+    blocks must not overlap (pass the owned part)."""
+
+    def __init__(self, edges: np.ndarray, *, name: str = "signal"):
+        self.edges = np.asarray(edges, dtype=np.float64)
+        if self.edges.ndim != 1 or self.edges.size < 2 or np.any(np.diff(self.edges) <= 0):
+            raise InputError(f"{name}: speed bin edges must be ≥ 2 increasing values")
+        self.name = name
+        nb = self.edges.size - 1
+        self.count = np.zeros(nb, dtype=np.int64)
+        self.mean = np.zeros(nb)
+        self.m2 = np.zeros(nb)
+
+    def add(self, x: np.ndarray, speed: np.ndarray) -> "SpeedBinnedRMS":
+        """Take one block of signal ``x`` and the reference ``speed`` at the same samples."""
+        x = np.asarray(x, dtype=np.float64)
+        s = np.asarray(speed, dtype=np.float64)
+        if x.shape != s.shape:
+            raise InputError(f"{self.name}: {x.size} samples but {s.size} speed values")
+        nb = self.edges.size - 1
+        k = np.clip(np.searchsorted(self.edges, s, side="right") - 1, 0, nb - 1)
+        cnt = np.bincount(k, minlength=nb)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.where(cnt > 0, np.bincount(k, weights=x, minlength=nb) / cnt, 0.0)
+        d = x - mean[k]
+        other = SpeedBinnedRMS(self.edges, name=self.name)
+        other.count, other.mean, other.m2 = cnt, mean, np.bincount(k, weights=d * d, minlength=nb)
+        return self.merge(other)
+
+    def merge(self, other: "SpeedBinnedRMS") -> "SpeedBinnedRMS":
+        if not np.array_equal(self.edges, other.edges):
+            raise ValueError(f"{self.name}: cannot merge speed bins with different edges")
+        na, nb_ = self.count.astype(np.float64), other.count.astype(np.float64)
+        n = na + nb_
+        with np.errstate(invalid="ignore", divide="ignore"):
+            d = other.mean - self.mean
+            mean = np.where(n > 0, self.mean + d * np.where(n > 0, nb_ / n, 0.0), 0.0)
+            m2 = self.m2 + other.m2 + np.where(n > 0, d * d * na * nb_ / n, 0.0)
+        self.count, self.mean, self.m2 = self.count + other.count, mean, m2
+        return self
+
+    def result(self) -> dict:
+        """The dict of ``metrics.speed_binned_rms`` (speed_lo, speed_hi, mean, rms, count)."""
+        c = self.count
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = np.sqrt(self.m2 / c)
+        return {"speed_lo": self.edges[:-1], "speed_hi": self.edges[1:], "mean": np.where(c > 0, self.mean, np.nan),
+                "rms": np.where(c > 0, r, np.nan), "count": c.copy()}
+
+
+# --------------------------------------------------------------------------- metrics over time
+def _mesh_basis(phase: np.ndarray, harmonics: int) -> np.ndarray:
+    """Columns 1, cos(kφ), sin(kφ) (k = 1..K) of the mesh-harmonic model."""
+    kphi = phase[:, None] * np.arange(1, harmonics + 1, dtype=np.float64)[None, :]
+    return np.concatenate((np.ones((phase.size, 1)), np.cos(kphi), np.sin(kphi)), axis=1)
+
+
+class _Interval:
+    """Sums of one analysis interval [lo, hi) of a coordinate u (time s, or revolutions): the
+    Hann-weighted normal equations G = Σ w·bbᵀ, r = Σ w·b·x of the mesh-harmonic model per signal,
+    the moments per signal, speed sums and the time span seen."""
+
+    def __init__(self, lo: float, hi: float, harmonics: int):
+        self.lo, self.hi, self.harmonics = lo, hi, harmonics
+        p = 1 + 2 * harmonics
+        self.G = np.zeros((p, p))
+        self.r: dict[str, np.ndarray] = {}
+        self.mom: dict[str, Moments] = {}
+        self.speed: dict[str, list] = {}
+        self.t_first, self.t_last, self.dt = math.inf, -math.inf, math.inf
+        self.phi_min, self.phi_max = math.inf, -math.inf
+
+    def add(self, u, t, signals, phase, speeds):
+        w = 0.5 * (1.0 - np.cos(_TWO_PI * (u - self.lo) / (self.hi - self.lo)))
+        B = _mesh_basis(phase, self.harmonics)
+        Bw = B * w[:, None]
+        self.G += Bw.T @ B
+        for name, x in signals.items():
+            self.r[name] = self.r.get(name, 0.0) + Bw.T @ x
+            self.mom.setdefault(name, Moments(name=name)).add(x)
+        for name, s in speeds.items():
+            acc_ = self.speed.setdefault(name, [0.0, 0])
+            acc_[0] += float(np.sum(s))
+            acc_[1] += s.size
+        self.t_first, self.t_last = min(self.t_first, float(t[0])), max(self.t_last, float(t[-1]))
+        self.phi_min, self.phi_max = min(self.phi_min, float(phase.min())), max(self.phi_max, float(phase.max()))
+        if t.size > 1:
+            self.dt = min(self.dt, float(t[-1] - t[0]) / (t.size - 1))
+
+    def merge(self, other: "_Interval"):
+        self.G += other.G
+        for name, r in other.r.items():
+            self.r[name] = self.r.get(name, 0.0) + r
+        for name, m in other.mom.items():
+            self.mom.setdefault(name, Moments(name=name)).merge(m)
+        for name, (s, n) in other.speed.items():
+            acc_ = self.speed.setdefault(name, [0.0, 0])
+            acc_[0] += s
+            acc_[1] += n
+        self.t_first, self.t_last = min(self.t_first, other.t_first), max(self.t_last, other.t_last)
+        self.dt = min(self.dt, other.dt)
+        self.phi_min, self.phi_max = min(self.phi_min, other.phi_min), max(self.phi_max, other.phi_max)
+
+    def amplitudes(self) -> dict[str, np.ndarray] | None:
+        """Harmonic amplitudes √(a_k² + b_k²) per signal, None when the interval holds less than
+        one mesh period (or the fit is ill-conditioned)."""
+        if not self.phi_max - self.phi_min >= _TWO_PI or np.linalg.cond(self.G) > 1e10:
+            return None
+        K = self.harmonics
+        out = {}
+        for name, r in self.r.items():
+            c = np.linalg.solve(self.G, r)
+            out[name] = np.hypot(c[1:1 + K], c[1 + K:])
+        return out
+
+    def row(self, scalar_means: dict | None = None) -> dict:
+        dt = self.dt if self.dt != math.inf else 0.0
+        t0, t1 = self.t_first, self.t_last + dt
+        row = {"t_start_s": t0, "t_end_s": t1, "time_s": 0.5 * (t0 + t1)}
+        for name, (s, n) in self.speed.items():
+            row[name] = s / n if n else float("nan")
+        for name, v in (scalar_means or {}).items():
+            row[name if name.endswith("_mean") else f"{name}_mean"] = float(v)
+        amps = self.amplitudes()
+        for name, m in self.mom.items():
+            row[f"{name}_rms"] = m.result()["rms"]
+            for k in range(1, self.harmonics + 1):
+                row[f"{name}_h{k}"] = float("nan") if amps is None else float(amps[name][k - 1])
+        return row
+
+
+def _trend_inputs(time_s, signals, mesh_hz, mesh_phase, speeds, name="trend"):
+    t = np.asarray(time_s, dtype=np.float64)
+    sig = {k: np.asarray(v, dtype=np.float64) for k, v in signals.items()}
+    spd = {k: np.asarray(v, dtype=np.float64) for k, v in (speeds or {}).items()}
+    for k, v in {**sig, **spd}.items():
+        if v.shape != t.shape:
+            raise InputError(f"{name}: {k} has {v.size} samples, time_s {t.size}")
+        if not np.all(np.isfinite(v)):
+            raise InputError(f"{name}: {k}: {int(np.sum(~np.isfinite(v)))} non-finite value(s)")
+    if mesh_phase is not None:
+        phase = np.asarray(mesh_phase, dtype=np.float64)
+        if phase.shape != t.shape:
+            raise InputError(f"{name}: mesh_phase has {phase.size} samples, time_s {t.size}")
+    elif mesh_hz is not None and mesh_hz > 0:
+        phase = _TWO_PI * float(mesh_hz) * t
+    else:
+        raise InputError(f"{name}: the mesh-harmonic amplitudes need mesh_hz (> 0) or mesh_phase")
+    return t, sig, phase, spd
+
+
+def trend_row(time_s: np.ndarray, signals: dict[str, np.ndarray], *, harmonics: int, mesh_hz: float | None = None,
+              mesh_phase: np.ndarray | None = None, speeds: dict[str, np.ndarray] | None = None,
+              scalar_means: dict[str, float] | None = None) -> dict:
+    """One row of metrics over time (``trends.parquet``) for one interval of derived signals.
+
+    Columns: ``t_start_s`` (first sample), ``t_end_s`` (last sample + one step), ``time_s`` (their
+    centre), the mean of each of ``speeds`` under its own name (``pinion_speed_rpm``,
+    ``gear_speed_rpm``), ``<sensor>_mean`` for each of ``scalar_means`` (passed in, SI), and per
+    signal ``<signal>_rms`` (RMS of the fluctuation about the interval mean, metrics' convention)
+    and ``<signal>_h<k>`` (amplitude of mesh harmonic k, unit of the signal).
+
+    Harmonic amplitudes: Hann-weighted least-squares fit of x ≈ c₀ + Σ_k (a_k cos kφ + b_k sin kφ),
+    A_k = √(a_k² + b_k²), with φ the mesh phase — ``mesh_phase`` (rad; e.g. z_p × pinion angle,
+    which follows the speed) or 2π·mesh_hz·t. A tone at the model frequency is recovered exactly
+    wherever it falls between DFT bins and with no leakage from the mean or the other fitted
+    harmonics; unfitted lines Δ bins away (sidebands, Δ = Δf·T) leak as the Hann window's sidelobes,
+    ≤ 1/(π·Δ·(Δ² − 1)) (Harris, "On the use of windows for harmonic analysis with the discrete
+    Fourier transform", Proc. IEEE 66, 1978). An interval of less than one mesh period is an InputError."""
+    t, sig, phase, spd = _trend_inputs(time_s, signals, mesh_hz, mesh_phase, speeds)
+    if t.size < 2 + 2 * harmonics or not t[-1] > t[0]:
+        raise InputError(f"trend: an interval of {t.size} sample(s) is too short for {harmonics} mesh harmonics")
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    iv = _Interval(float(t[0]), float(t[-1] + dt), int(harmonics))
+    iv.add(t, t, sig, phase, spd)
+    if iv.amplitudes() is None:
+        raise InputError(f"trend: the interval {t[0]:.6g}..{t[-1]:.6g} s holds less than one mesh period; "
+                         f"harmonic amplitudes need a longer interval")
+    return iv.row(scalar_means)
+
+
+class Trends:
+    """Metrics over time for a long record, block by block: one :func:`trend_row` per analysis
+    interval on a fixed lattice — ``interval_s`` seconds of ``time_s`` (from the recording start,
+    so intervals are the same whatever the blocks) or ``interval_revs`` revolutions of the
+    reference shaft (``angle`` passed to :meth:`add`, intervals [2π·N·j, 2π·N·(j + 1))). Each
+    interval keeps only its sums (normal equations, moments), so intervals may straddle blocks
+    and workers (:meth:`merge`). Blocks must not overlap (pass the owned part); each interval's
+    Hann weight is over its lattice interval, so the first and last (partial) intervals are fitted
+    from the part present (``t_start_s``/``t_end_s`` say which). Scalar sensors are averaged per
+    interval by :meth:`add_scalar`. Intervals whose fit is ill-conditioned (less than about one
+    mesh period present) get NaN amplitudes, counted in ``result()``'s ``short_intervals``."""
+
+    def __init__(self, harmonics: int, *, interval_s: float | None = None, interval_revs: float | None = None,
+                 mesh_hz: float | None = None):
+        if (interval_s is None) == (interval_revs is None):
+            raise InputError("trends: give one of interval_s or interval_revs")
+        length = interval_s if interval_s is not None else interval_revs
+        if not length > 0:
+            raise InputError(f"trends: interval {length} must be > 0")
+        self.harmonics, self.mesh_hz = int(harmonics), mesh_hz
+        self.by_revs = interval_revs is not None
+        self.length = float(length)
+        self._iv: dict[int, _Interval] = {}
+        self._scalars: dict[int, dict[str, list]] = {}
+
+    def _coord(self, t, angle):
+        if not self.by_revs:
+            return t
+        if angle is None:
+            raise InputError("trends: intervals of revolutions need the reference shaft angle")
+        return np.asarray(angle, dtype=np.float64) / _TWO_PI
+
+    def add(self, time_s: np.ndarray, signals: dict[str, np.ndarray], *, mesh_phase: np.ndarray | None = None,
+            speeds: dict[str, np.ndarray] | None = None, angle: np.ndarray | None = None) -> "Trends":
+        """Take one block (times s since the recording origin, signals, optional mesh phase — else
+        2π·mesh_hz·t —, speeds, and the shaft angle for intervals of revolutions)."""
+        t, sig, phase, spd = _trend_inputs(time_s, signals, self.mesh_hz, mesh_phase, speeds)
+        u = self._coord(t, angle)
+        if t.size == 0:
+            return self
+        j = np.floor(u / self.length).astype(np.int64)
+        cuts = np.flatnonzero(np.diff(j)) + 1
+        for a, b in zip(np.concatenate(([0], cuts)), np.concatenate((cuts, [t.size]))):
+            k = int(j[a])
+            iv = self._iv.setdefault(k, _Interval(k * self.length, (k + 1) * self.length, self.harmonics))
+            iv.add(u[a:b], t[a:b], {n: x[a:b] for n, x in sig.items()}, phase[a:b],
+                   {n: s[a:b] for n, s in spd.items()})
+        return self
+
+    def add_scalar(self, name: str, time_s: np.ndarray, values: np.ndarray, *,
+                   angle: np.ndarray | None = None) -> "Trends":
+        """Samples of a scalar sensor (SI) at their own times; averaged per interval as ``<name>_mean``
+        (for intervals of revolutions, ``angle`` is the reference shaft angle at those times)."""
+        t = np.asarray(time_s, dtype=np.float64)
+        v = np.asarray(values, dtype=np.float64)
+        ok = np.isfinite(v)
+        j = np.floor(self._coord(t, angle)[ok] / self.length).astype(np.int64)
+        keys, inv = np.unique(j, return_inverse=True)
+        sums = np.bincount(inv, weights=v[ok])
+        cnt = np.bincount(inv)
+        for k, s, n in zip(keys.tolist(), sums.tolist(), cnt.tolist()):
+            acc_ = self._scalars.setdefault(k, {}).setdefault(name, [0.0, 0])
+            acc_[0] += s
+            acc_[1] += n
+        return self
+
+    def merge(self, other: "Trends") -> "Trends":
+        if (self.harmonics, self.by_revs, self.length) != (other.harmonics, other.by_revs, other.length):
+            raise ValueError("trends: cannot merge trend accumulators with different intervals")
+        for k, iv in other._iv.items():
+            if k in self._iv:
+                self._iv[k].merge(iv)
+            else:
+                self._iv[k] = iv
+        for k, d in other._scalars.items():
+            for name, (s, n) in d.items():
+                acc_ = self._scalars.setdefault(k, {}).setdefault(name, [0.0, 0])
+                acc_[0] += s
+                acc_[1] += n
+        return self
+
+    def result(self) -> dict:
+        """``rows`` (one dict per interval, in time order; schema of :func:`trend_row`) and
+        ``short_intervals`` (how many got NaN amplitudes)."""
+        rows, short = [], 0
+        for k in sorted(self._iv):
+            iv = self._iv[k]
+            sc = {n: s / c for n, (s, c) in self._scalars.get(k, {}).items() if c}
+            row = iv.row(sc)
+            short += iv.amplitudes() is None
+            rows.append(row)
+        return {"rows": rows, "short_intervals": short}
