@@ -383,3 +383,87 @@ def test_trends_over_blocks_equal_one_row_per_interval():
         assert r["te_m_h1"] == pytest.approx(1.37e-6 * (1 + 0.2 * (r["time_s"] - 3.0)), rel=2e-2)
     temps = [r.get("oil_temperature_mean") for r in rows]
     assert temps[0] == pytest.approx(313.15 + 0.01 * 1, abs=1e-9)       # 3.0, 3.1, 3.2 → mean 3.1 s
+
+
+# --------------------------------------------------------------------------- against derive itself
+@pytest.fixture(scope="module")
+def derived():
+    """rigpipe.derive.apply_chain on seed 003's pair at 1000 rpm (the inputs of test_derive_outputs)
+    with a dropped block: two contiguous segments, derived separately and concatenated."""
+    from rigpipe.derive import ProcessingChain, apply_chain
+
+    zp, zg, rpm, rb = 47, 19, 1000.0, (0.134264, 0.054277)
+    rng = np.random.default_rng(7)
+    fm = zp * rpm / 60
+    ch = ProcessingChain().resolved(fm, {"pinion": rpm / 60, "gear": rpm / 60 * zp / zg})
+    n = int(2.2 * ch.rate_hz)
+    t = np.arange(n) / ch.rate_hz
+    cut = int(1.3 * ch.rate_hz)
+    t[cut:] += 0.05                                                  # 50 ms dropped
+    wp = 2 * np.pi * rpm / 60
+    pa = wp * t + 2e-6 / rb[0] * np.sin(2 * np.pi * fm * t) + 1e-5 * np.sin(wp * t)
+    ga = wp * zp / zg * t
+    accel = {"acc1_loa": 3.0 * np.sin(2 * np.pi * fm * t) + 0.2 * rng.standard_normal(n)}
+    res = apply_chain(ch, time_s=t, pinion_angle=pa, gear_angle=ga, accelerations=accel, base_radii=rb,
+                      teeth=(zp, zg), segments=[(0, cut), (cut, n)])
+    ts = res.signals["time_s"]
+    brk = np.flatnonzero(np.diff(ts) > 1.5 / res.chain.rate_hz) + 1
+    segs = list(zip(np.concatenate(([0], brk)).tolist(), np.concatenate((brk, [ts.size])).tolist()))
+    assert len(segs) == 2
+    return res, segs
+
+
+def _spec(res, name, kind):
+    s = res.spectra[(res.spectra["signal"] == name) & (res.spectra["kind"] == kind)]
+    return s["x"].to_numpy(), s["value"].to_numpy()
+
+
+def test_accumulators_reproduce_derive_metrics_and_spectra(derived):
+    """The parameters derive uses (chain resolution, windows, overlap, samples per revolution)
+    plugged into the accumulators give derive's own metrics and spectra from uneven blocks."""
+    res, segs = derived
+    ch, fs, sig = res.chain, res.chain.rate_hz, res.signals
+    rng = np.random.default_rng(61)
+    n = sig["time_s"].size
+    for name in ("te_m", "loa_acceleration_m_s2", "acc1_loa_m_s2"):
+        x = sig[name]
+        m = res.metrics["signals"][name]
+        mom = acc.Moments(name=name)
+        amp = acc.AmplitudeSpectrum(fs, ch.resolution_hz, window=ch.spectrum_window, overlap=ch.overlap,
+                                    average=ch.averaging, segments=segs, name=name)
+        psd = acc.PSD(fs, ch.resolution_hz, window=ch.psd_window, overlap=ch.overlap, average=ch.averaging,
+                      segments=segs, name=name)
+        spr = {s: int(2 * round(fs / ch.shaft_hz[s] / 2)) for s in ("pinion", "gear")}
+        tsa = {s: acc.TSA(spr[s], segs, name=name) for s in spr}
+        orders = {s: acc.OrderSpectrum(spr[s], ch.order_resolution, segs, name=name) for s in spr}
+        need = max(amp.needs_overlap_samples, psd.needs_overlap_samples,
+                   *(int((o.needs_overlap_revolutions + 0.1) * fs / ch.shaft_hz[s]) for s, o in orders.items()))
+        for a, b, own in _blocks(0, n, rng, 7, need):
+            mom.add(x[own[0]:own[1]], own[0])
+            amp.add(x[a:b], a, own=own)
+            psd.add(x[a:b], a, own=own)
+            for s in spr:
+                tsa[s].add(x[a:b], sig[f"{s}_angle_rad"][a:b], a, own=own)
+                orders[s].add(x[a:b], sig[f"{s}_angle_rad"][a:b], a, own=own)
+        got = mom.result()
+        for key in ("mean", "rms", "kurtosis", "crest_factor", "peak_to_peak"):
+            assert got[key] == pytest.approx(m[key], rel=RTOL), (name, key)
+        for kind, a_ in (("amplitude", amp), ("psd", psd)):
+            f0, v0 = _spec(res, name, kind)
+            f, v = a_.result()
+            np.testing.assert_array_equal(f, f0)
+            np.testing.assert_allclose(v, v0, rtol=RTOL, atol=0, err_msg=f"{name} {kind}")
+        harm = acc.mesh_harmonics(amp, ch.mesh_hz, ch.harmonics, shaft_hz=ch.shaft_hz, n_sidebands=ch.n_sidebands,
+                                  max_hz=ch.cutoff_hz)
+        assert [h["amplitude"] for h in harm] == pytest.approx([h["amplitude"] for h in m["harmonics"]], rel=RTOL)
+        nf = acc.noise_floor(psd, mom, ch.mesh_hz, ch.cutoff_hz, shaft_hz=ch.shaft_hz, n_sidebands=ch.n_sidebands)
+        assert nf["empirical"] == pytest.approx(m["noise_floor"]["empirical"], rel=RTOL)
+        for s in spr:
+            _, v0 = _spec(res, name, f"tsa_{s}")
+            av, R = tsa[s].result()
+            assert R == m[f"tsa_{s}_revolutions"]
+            np.testing.assert_allclose(av, v0, rtol=0, atol=RTOL * np.max(np.abs(x)), err_msg=f"{name} tsa {s}")
+            o0, v0 = _spec(res, name, f"order_{s}")
+            o, v = orders[s].result()
+            np.testing.assert_array_equal(o, o0)
+            np.testing.assert_allclose(v, v0, rtol=RTOL, atol=0, err_msg=f"{name} order {s}")

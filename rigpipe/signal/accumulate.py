@@ -88,7 +88,8 @@ class Moments:
         b.mean = float(x.mean())
         d = x - b.mean
         d2 = d * d
-        b.m2, b.m3, b.m4 = float(d2.sum()), float(np.dot(d2, d)), float(np.dot(d2, d2))
+        # elementwise products + numpy's pairwise sum (not BLAS dot: threaded, slow when cores are shared)
+        b.m2, b.m3, b.m4 = float(d2.sum()), float((d2 * d).sum()), float((d2 * d2).sum())
         b.min, b.max = float(x.min()), float(x.max())
         return self.merge(b)
 
@@ -163,9 +164,10 @@ class Welch:
     taken block by block.
 
     The windows lie on each segment's own lattice ``a + k·step`` (a: the segment's first sample;
-    ``spectra.welch_lattice``), exactly where the whole-record function puts them, and each is
-    computed by :func:`scipy.signal.welch` itself (one window per row), so a window seen in a block
-    gives the same periodogram as in the whole record. A block must hold
+    ``spectra.welch_lattice``), exactly where the whole-record function puts them, and each
+    window's periodogram is computed by :func:`scipy.signal.welch` itself (windows as rows,
+    batched up to ``batch_bytes``, default 8 MB, per call), so a window seen in a block gives bit
+    for bit the periodogram it has in the whole record. A block must hold
     ``needs_overlap_samples`` (n_perseg − 1) samples beyond the window starts it owns.
 
     Averaging:
@@ -180,7 +182,7 @@ class Welch:
 
     def __init__(self, fs: float, resolution_hz: float, *, window: str, overlap: float = 0.5,
                  average: str = "mean", scaling: str = "density", segments=None, name: str = "signal",
-                 max_median_bytes: float = 256e6):
+                 max_median_bytes: float = 256e6, batch_bytes: float = 8e6):
         if not resolution_hz > 0:
             raise InputError(f"{name}: frequency resolution {resolution_hz} Hz must be > 0")
         if average not in ("mean", "median"):
@@ -197,6 +199,8 @@ class Welch:
         self._rows: dict[int, list[np.ndarray]] = {}   # segment -> per-window periodograms (median)
         self._starts: dict[int, set[int]] = {}         # segment -> window starts counted
         self._extent: dict[int, list[int]] = {}        # segment -> [first, last + 1] sample seen
+        self._pending: dict[int, list[np.ndarray]] = {}  # segment -> windows waiting for a batch
+        self.batch_windows = max(1, int(batch_bytes // (8 * self.nperseg)))
 
     @property
     def needs_overlap_samples(self) -> int:
@@ -231,27 +235,46 @@ class Welch:
             elif seen.intersection(w.tolist()):
                 raise ValueError(f"{self.name}: Welch windows counted twice (owned ranges overlap at "
                                  f"sample {min(seen.intersection(w.tolist()))})")
-            p = self._periodograms(x, w - start)
             seen.update(w.tolist())
-            if self.average == "mean":
-                s = p.sum(axis=0)
-                self._sum[i] = self._sum[i] + s if i in self._sum else s
-            else:
-                self._rows.setdefault(i, []).append(p)
-                self._check_median_memory()
+            self._queue(i, np.lib.stride_tricks.sliding_window_view(x, self.nperseg)[w - start])
         return self
 
-    def _periodograms(self, x: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-        """One periodogram per window (rows), by scipy.signal.welch on the windows as rows."""
-        view = np.lib.stride_tricks.sliding_window_view(x, self.nperseg)
-        f, p = signal.welch(view[offsets], fs=self.fs, window=self.window, nperseg=self.nperseg, noverlap=0,
+    def _periodograms(self, windows: np.ndarray) -> np.ndarray:
+        """One periodogram per window (rows), by :func:`scipy.signal.welch` itself on the windows as
+        rows (its arithmetic, bit for bit, for each window)."""
+        f, p = signal.welch(windows, fs=self.fs, window=self.window, nperseg=self.nperseg, noverlap=0,
                             detrend="constant", scaling=self.scaling, average="mean", axis=-1)
         if self.freqs is None:
             self.freqs = f
         return np.atleast_2d(p)
 
+    def _queue(self, i: int, windows: np.ndarray):
+        """Windows wait in a bounded batch (``batch_windows``) so that scipy.signal.welch, whose
+        per-call set-up costs as much as a few windows' FFTs, is called once per batch."""
+        q = self._pending.setdefault(i, [])
+        q.append(windows)
+        if self.average == "median":
+            self._check_median_memory()
+        if sum(w.shape[0] for w in q) >= self.batch_windows:
+            self._flush(i)
+
+    def _flush(self, i: int | None = None):
+        for k in ([i] if i is not None else list(self._pending)):
+            q = self._pending.pop(k, [])
+            if not q:
+                continue
+            p = self._periodograms(np.concatenate(q, axis=0))
+            if self.average == "mean":
+                s = p.sum(axis=0)
+                self._sum[k] = self._sum[k] + s if k in self._sum else s
+            else:
+                self._rows.setdefault(k, []).append(p)
+                self._check_median_memory()
+
     def _check_median_memory(self):
-        nbytes = sum(r.nbytes for rows in self._rows.values() for r in rows)
+        nfreq = self.nperseg // 2 + 1
+        nbytes = 8 * nfreq * (sum(r.shape[0] for rows in self._rows.values() for r in rows)
+                              + sum(w.shape[0] for q in self._pending.values() for w in q))
         if nbytes > self.max_median_bytes:
             raise InputError(f"{self.name}: median Welch averaging keeps every window's spectrum and this "
                              f"record needs more than {self.max_median_bytes / 1e6:.0f} MB of them; use mean "
@@ -262,6 +285,8 @@ class Welch:
         counted by both."""
         if self._config() != other._config():
             raise ValueError(f"{self.name}: cannot merge Welch accumulators with different parameters")
+        self._flush()
+        other._flush()
         for i, s in other._starts.items():
             mine = self._starts.setdefault(i, set())
             if mine & s:
@@ -304,6 +329,7 @@ class Welch:
 
         ``check``: every window of every segment counted once (segments of unknown length end at
         the last sample seen). No window at all is the whole-record function's InputError."""
+        self._flush()
         counts = {i: len(s) for i, s in self._starts.items() if s}
         if not counts:
             longest = max([int(min(b, self._extent[i][1]) - a) if i in self._extent else
