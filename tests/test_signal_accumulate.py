@@ -5,7 +5,8 @@ tsa / order_spectrum, metrics.speed_binned_rms) on the concatenation, and for th
 synthetic sine of known amplitude. Data is split into random uneven blocks (seeded), with gaps
 (segments) and blocks given out of order and spread over several accumulators that are merged.
 
-Tolerances: the accumulators compute the same quantities with another float64 summation order
+Tolerances (pytest.approx always with abs=0 or an explicit scale: its default abs=1e-12 would
+swallow every µm-sized value): the accumulators compute the same quantities with another float64 summation order
 (block sums, then combined), so they agree to ~1e-15 relative; 1e-12 relative leaves three
 orders of margin for records of ~10⁵–10⁶ samples (summation error grows ~√N·ε).
 """
@@ -60,7 +61,7 @@ def test_moments_equal_summary_of_concatenation():
         parts[j % 3].add(x[cuts[i]:cuts[i + 1]], start=int(cuts[i]))
     m = parts[0].merge(parts[1]).merge(parts[2]).result()
     for key in ("mean", "rms", "std", "peak_to_peak", "kurtosis", "crest_factor"):
-        assert m[key] == pytest.approx(truth[key], rel=RTOL), key
+        assert m[key] == pytest.approx(truth[key], rel=RTOL, abs=0), key
     assert m["n"] == truth["n"]
 
 
@@ -74,7 +75,7 @@ def test_moments_single_samples_and_offset_mean():
     truth = met.summary(x)
     # the fluctuation is 1e-4 of the value: the whole-array two-pass mean itself carries ~ε/1e-4
     for key in ("mean", "rms", "kurtosis", "crest_factor"):
-        assert m.result()[key] == pytest.approx(truth[key], rel=1e-9), key
+        assert m.result()[key] == pytest.approx(truth[key], rel=1e-9, abs=0), key
 
 
 def test_moments_bad_input_names_the_position():
@@ -181,15 +182,15 @@ def test_harmonics_and_noise_floor_from_accumulated_spectra():
     got = acc.mesh_harmonics(amp, MESH, 3, shaft_hz={"pinion": 13.1}, max_hz=3000.0)
     assert [r["harmonic"] for r in got] == [r["harmonic"] for r in truth]
     for g, t in zip(got, truth):
-        assert g["amplitude"] == pytest.approx(t["amplitude"], rel=RTOL)
-        assert g["f_found"] == pytest.approx(t["f_found"], rel=RTOL)
+        assert g["amplitude"] == pytest.approx(t["amplitude"], rel=RTOL, abs=0)
+        assert g["f_found"] == pytest.approx(t["f_found"], rel=RTOL, abs=0)
     # independent check of the plumbing: the 1.37 µm line is read as 1.37 µm (flat-top, < 0.1 %)
-    assert got[0]["amplitude"] == pytest.approx(1.37e-6, rel=2e-3)
+    assert got[0]["amplitude"] == pytest.approx(1.37e-6, rel=2e-3, abs=0)
     fp, P = spectra.psd(x, FS, res)
     emp = noise.empirical_floor(fp, P, MESH, 2000.0, shaft_hz={"pinion": 13.1})
     nf = acc.noise_floor(p, mom, MESH, 2000.0, shaft_hz={"pinion": 13.1})
-    assert nf["empirical"] == pytest.approx(emp, rel=RTOL)
-    assert nf["snr_db"] == pytest.approx(noise.snr_db(met.summary(x)["rms"], emp), rel=RTOL)
+    assert nf["empirical"] == pytest.approx(emp, rel=RTOL, abs=0)
+    assert nf["snr_db"] == pytest.approx(noise.snr_db(met.summary(x)["rms"], emp), rel=RTOL, abs=0)
 
 
 # --------------------------------------------------------------------------- TSA and order spectrum
@@ -294,7 +295,7 @@ def test_order_spectrum_equals_whole_record():
     np.testing.assert_array_equal(o, o0)
     np.testing.assert_allclose(amp, truth, rtol=RTOL, atol=0)
     # independent: the 47th-order line of 0.3 µm (flat-top, < 0.1 % scalloping + noise)
-    assert amp[np.argmin(np.abs(o - 47))] == pytest.approx(0.3e-6, rel=0.02)
+    assert amp[np.argmin(np.abs(o - 47))] == pytest.approx(0.3e-6, rel=0.02, abs=0)
 
 
 # --------------------------------------------------------------------------- speed bins
@@ -332,17 +333,17 @@ def test_trend_row_recovers_an_untuned_sine_off_bin():
     x = x + 0.05e-6 * np.sin(2 * np.pi * (MESH + 13.1 * 5) * t) + 1e-9 * rng.standard_normal(t.size)
     speeds = {"pinion_speed_rpm": np.full(t.size, MESH * 60 / 47)}
     row = acc.trend_row(t, {"te_m": x}, harmonics=3, mesh_hz=MESH, speeds=speeds, scalar_means={"torque": 512.5})
-    assert row["te_m_h1"] == pytest.approx(1.37e-6, rel=2e-4)     # the sideband's Hann leakage (Δ ≈ 4.8 bins)
-    assert row["te_m_h2"] == pytest.approx(0.41e-6, rel=2e-3)
+    assert row["te_m_h1"] == pytest.approx(1.37e-6, rel=2e-4, abs=0)     # the sideband's Hann leakage (Δ ≈ 4.8 bins)
+    assert row["te_m_h2"] == pytest.approx(0.41e-6, rel=2e-3, abs=0)
     assert row["te_m_h3"] < 2e-9
     truth_rms = math.sqrt((1.37e-6 ** 2 + 0.41e-6 ** 2 + 0.05e-6 ** 2) / 2)
-    assert row["te_m_rms"] == pytest.approx(truth_rms, rel=2e-2)  # 45 periods: not a whole number of cycles
-    assert row["t_start_s"] == t[0] and row["t_end_s"] == pytest.approx(t[-1] + 1 / fs, rel=1e-15)
-    assert row["time_s"] == pytest.approx((t[0] + t[-1] + 1 / fs) / 2, rel=1e-15)
-    assert row["pinion_speed_rpm"] == pytest.approx(MESH * 60 / 47) and row["torque_mean"] == 512.5
+    assert row["te_m_rms"] == pytest.approx(truth_rms, rel=2e-2, abs=0)  # 45 periods: not a whole number of cycles
+    assert row["t_start_s"] == t[0] and row["t_end_s"] == pytest.approx(t[-1] + 1 / fs, rel=1e-15, abs=0)
+    assert row["time_s"] == pytest.approx((t[0] + t[-1] + 1 / fs) / 2, rel=1e-15, abs=0)
+    assert row["pinion_speed_rpm"] == pytest.approx(MESH * 60 / 47, rel=1e-15, abs=0) and row["torque_mean"] == 512.5
     # the same from the mesh phase (order tracking: z_p × pinion angle)
     row2 = acc.trend_row(t, {"te_m": x}, harmonics=3, mesh_phase=ph)
-    assert row2["te_m_h1"] == pytest.approx(row["te_m_h1"], rel=1e-9)
+    assert row2["te_m_h1"] == pytest.approx(row["te_m_h1"], rel=1e-9, abs=0)
     with pytest.raises(InputError, match="less than one mesh period"):
         acc.trend_row(t[:30], {"te_m": x[:30]}, harmonics=3, mesh_hz=MESH)
 
@@ -369,7 +370,7 @@ def test_trends_over_blocks_equal_one_row_per_interval():
     res = tr[0].merge(tr[1]).result()
     rows = res["rows"]
     j = np.floor(t / 0.25).astype(int)
-    assert [r["t_start_s"] for r in rows] == pytest.approx([t[j == k][0] for k in np.unique(j)], rel=1e-15)
+    assert [r["t_start_s"] for r in rows] == pytest.approx([t[j == k][0] for k in np.unique(j)], rel=1e-15, abs=0)
     assert res["short_intervals"] == 0
     for r in rows:
         m = (t >= r["t_start_s"]) & (t < r["t_end_s"] - 1e-9)
@@ -378,9 +379,9 @@ def test_trends_over_blocks_equal_one_row_per_interval():
             one = acc.trend_row(t[m], {"te_m": x[m]}, harmonics=2, mesh_phase=ph[m],
                                 speeds={"pinion_speed_rpm": speed[m]})
             for key in ("te_m_rms", "te_m_h1", "te_m_h2", "pinion_speed_rpm"):
-                assert r[key] == pytest.approx(one[key], rel=1e-9), key
+                assert r[key] == pytest.approx(one[key], rel=1e-9, abs=0), key
         # independent truth: the amplitude at the interval's centre (linear drift)
-        assert r["te_m_h1"] == pytest.approx(1.37e-6 * (1 + 0.2 * (r["time_s"] - 3.0)), rel=2e-2)
+        assert r["te_m_h1"] == pytest.approx(1.37e-6 * (1 + 0.2 * (r["time_s"] - 3.0)), rel=2e-2, abs=0)
     temps = [r.get("oil_temperature_mean") for r in rows]
     assert temps[0] == pytest.approx(313.15 + 0.01 * 1, abs=1e-9)       # 3.0, 3.1, 3.2 → mean 3.1 s
 
@@ -446,8 +447,10 @@ def test_accumulators_reproduce_derive_metrics_and_spectra(derived):
                 tsa[s].add(x[a:b], sig[f"{s}_angle_rad"][a:b], a, own=own)
                 orders[s].add(x[a:b], sig[f"{s}_angle_rad"][a:b], a, own=own)
         got = mom.result()
-        for key in ("mean", "rms", "kurtosis", "crest_factor", "peak_to_peak"):
-            assert got[key] == pytest.approx(m[key], rel=RTOL), (name, key)
+        # the mean of TE / accelerations is ~0: compare it on the scale of the fluctuation
+        assert got["mean"] == pytest.approx(m["mean"], rel=RTOL, abs=RTOL * m["rms"]), name
+        for key in ("rms", "kurtosis", "crest_factor", "peak_to_peak"):
+            assert got[key] == pytest.approx(m[key], rel=RTOL, abs=0), (name, key)
         for kind, a_ in (("amplitude", amp), ("psd", psd)):
             f0, v0 = _spec(res, name, kind)
             f, v = a_.result()
@@ -455,9 +458,9 @@ def test_accumulators_reproduce_derive_metrics_and_spectra(derived):
             np.testing.assert_allclose(v, v0, rtol=RTOL, atol=0, err_msg=f"{name} {kind}")
         harm = acc.mesh_harmonics(amp, ch.mesh_hz, ch.harmonics, shaft_hz=ch.shaft_hz, n_sidebands=ch.n_sidebands,
                                   max_hz=ch.cutoff_hz)
-        assert [h["amplitude"] for h in harm] == pytest.approx([h["amplitude"] for h in m["harmonics"]], rel=RTOL)
+        assert [h["amplitude"] for h in harm] == pytest.approx([h["amplitude"] for h in m["harmonics"]], rel=RTOL, abs=0)
         nf = acc.noise_floor(psd, mom, ch.mesh_hz, ch.cutoff_hz, shaft_hz=ch.shaft_hz, n_sidebands=ch.n_sidebands)
-        assert nf["empirical"] == pytest.approx(m["noise_floor"]["empirical"], rel=RTOL)
+        assert nf["empirical"] == pytest.approx(m["noise_floor"]["empirical"], rel=RTOL, abs=0)
         for s in spr:
             _, v0 = _spec(res, name, f"tsa_{s}")
             av, R = tsa[s].result()

@@ -13,4 +13,5 @@ loa            transmission error, line-of-action acceleration, accelerometers, 
 metrics        mean, RMS, std, peak-to-peak, kurtosis, crest factor
 spectra        amplitude spectrum, Welch PSD, mesh harmonics, sidebands, order spectrum, TSA
 noise          encoder noise floor (closed form and empirical), SNR
+accumulate     the same metrics and spectra block by block for long records (add / merge / result), trend rows
 """
