@@ -379,7 +379,7 @@ def test_trends_over_blocks_equal_one_row_per_interval():
             one = acc.trend_row(t[m], {"te_m": x[m]}, harmonics=2, mesh_phase=ph[m],
                                 speeds={"pinion_speed_rpm": speed[m]})
             for key in ("te_m_rms", "te_m_h1", "te_m_h2", "pinion_speed_rpm"):
-                assert r[key] == pytest.approx(one[key], rel=1e-9, abs=0), key
+                assert r[key] == pytest.approx(one[key], rel=1e-12, abs=0), key   # summation order
         # independent truth: the amplitude at the interval's centre (linear drift)
         assert r["te_m_h1"] == pytest.approx(1.37e-6 * (1 + 0.2 * (r["time_s"] - 3.0)), rel=2e-2, abs=0)
     temps = [r.get("oil_temperature_mean") for r in rows]
@@ -470,3 +470,21 @@ def test_accumulators_reproduce_derive_metrics_and_spectra(derived):
             o, v = orders[s].result()
             np.testing.assert_array_equal(o, o0)
             np.testing.assert_allclose(v, v0, rtol=RTOL, atol=0, err_msg=f"{name} order {s}")
+
+
+def test_trends_partial_interval_with_a_static_value():
+    """An axial probe's 43 µm stand-off with a 1 µm mesh line, only the last 30 % / 5 % of a
+    lattice interval present (record start, --from, a gap): the fit removes the static value
+    exactly (a Hann projection 2|Σ w·x·e^{-iφ}|/Σ w would read it +12 % / −65 % off)."""
+    fs, T = 20_000.0, 1.0
+    for frac in (0.3, 0.05):
+        t = (1 - frac) * T + 17.0 + np.arange(int(frac * T * fs)) / fs
+        ph = 2 * np.pi * MESH * t
+        x = 4.3e-5 + 1.0e-6 * np.sin(ph + 0.4)
+        tr = acc.Trends(2, interval_s=T)
+        tr.add(t, {"axial_displacement_m": x}, mesh_phase=ph)
+        row = tr.result()["rows"][0]
+        assert row["t_start_s"] == t[0] and row["t_end_s"] == pytest.approx(18.0, rel=1e-12, abs=0)
+        # exact model: only the normal equations' rounding (condition ~1e2..1e4)
+        assert row["axial_displacement_m_h1"] == pytest.approx(1.0e-6, rel=1e-9, abs=0), frac
+        assert row["axial_displacement_m_h2"] < 1e-15
