@@ -589,11 +589,11 @@ class OrderSpectrum(_Revolutions):
             first_angle: float | None = None) -> "OrderSpectrum":
         """Take block ``x`` with shaft angle ``angle``, first sample = record sample ``start``;
         ``own`` as in :class:`TSA` (the Welch windows starting in an owned revolution are this
-        block's); ``first_angle``: the angle at the first sample of the block's segment, when
-        that segment's first block has not been added to this accumulator."""
+        block's); ``first_angle``: the angle at the first sample of the segment the block starts
+        in, when that segment's first block has not been added to this accumulator."""
         start = int(start)
-        if first_angle is not None:
-            for i, _, _ in _overlapping(self.segments, start, start + np.size(x)):
+        if first_angle is not None:                      # for the segment the block starts in
+            for i, _, _ in _overlapping(self.segments, start, start + 1):
                 self._m0.setdefault(i, math.ceil(float(first_angle) / _TWO_PI))
         spr = self.samples_per_rev
         for i, m, xt, keep in self._take(x, angle, start, own):
