@@ -47,12 +47,9 @@ Checks python-can does not make (counted in ``ReadResult.stats``):
 """
 from __future__ import annotations
 
-import gzip
 import io
 import logging
 import re
-import struct
-import zlib
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Callable
@@ -61,109 +58,18 @@ import numpy as np
 
 from rigpipe.errors import InputError
 from rigpipe.io.base import Reader, ReadResult, check_input_file, register_reader
+from rigpipe.io.can.blf import blf_integrity, read_blf  # noqa: F401  (blf_integrity re-exported)
 from rigpipe.io.can.frames import MAX_DATA, FrameArrays, bus_load
+from rigpipe.io.can.inflate import (  # noqa: F401  (re-exported: tests and callers import them here)
+    INFLATE_FLOOR, MAX_BLF_CONTAINER, MAX_INFLATE_RATIO, _Budget, _BoundedGzip, _GzipBroken, inflate_limit)
 
 TEXT_FORMATS = {".asc", ".trc", ".log", ".csv"}
 
-#: Decompression bound: a ``.gz`` log, and the zlib containers of a BLF, may inflate to at most
-#: ``max(INFLATE_FLOOR, MAX_INFLATE_RATIO × bytes on disk)`` bytes in all, checked while streaming.
-#: Real CAN logs compress 3–10× (text with gzip, BLF containers with zlib); a frame read costs
-#: ≈ 300 bytes of memory per 20–50 bytes of log, so 20× keeps a 1 MB input well under 256 MiB.
-MAX_INFLATE_RATIO = 20
-INFLATE_FLOOR = 16 << 20
-#: Largest uncompressed size one BLF container may declare (writers use 128 KiB).
-MAX_BLF_CONTAINER = 64 << 20
 #: Longest text line of an ASC/TRC/candump/CSV log (a CAN FD line is < 300 characters).
 MAX_LINE = 1 << 16
 #: Highest bus number FrameArrays holds (int16); BLF stores a uint16.
 MAX_CHANNEL = 32767
 MAX_ID = 0x1FFFFFFF
-
-
-def inflate_limit(compressed_bytes: int) -> int:
-    """Most bytes a compressed CAN log of ``compressed_bytes`` may inflate to (see MAX_INFLATE_RATIO)."""
-    return max(INFLATE_FLOOR, MAX_INFLATE_RATIO * int(compressed_bytes))
-
-
-class _Budget:
-    """Bytes inflated so far from one input, against :func:`inflate_limit` of its size on disk."""
-
-    def __init__(self, path: Path, disk_bytes: int):
-        self.path, self.disk, self.limit, self.used = path, int(disk_bytes), inflate_limit(disk_bytes), 0
-
-    def take(self, n: int, what: str) -> None:
-        self.used += n
-        if self.used > self.limit:
-            raise InputError(f"{self.path}: {what} inflates beyond {self.limit:,} bytes "
-                             f"(max({INFLATE_FLOOR >> 20} MiB, {MAX_INFLATE_RATIO} × the {self.disk:,} "
-                             f"bytes on disk)); refused as a decompression bomb")
-
-
-class _BoundedGzip(io.RawIOBase):
-    """A gzip stream that stops with an InputError once it has produced more than the budget allows."""
-
-    def __init__(self, raw, budget: _Budget):
-        self._gz = gzip.GzipFile(fileobj=raw)
-        self._budget = budget
-        self.broken: str | None = None     # why the stream ended early (after the bytes before it were read)
-
-    def readable(self) -> bool:
-        return True
-
-    def readinto(self, b) -> int:
-        if self.broken is not None:
-            raise _GzipBroken(self.broken)
-        try:
-            # small reads: a stream that breaks loses at most the last 8 KiB decoded before the break
-            n = self._gz.readinto(memoryview(b)[:8192])
-        except (OSError, EOFError, zlib.error) as exc:
-            # end of data for this read, so that a buffered reader hands out what came before;
-            # the next read raises
-            self.broken = str(exc) or type(exc).__name__
-            return 0
-        self._budget.take(n, "the gzip stream")
-        return n
-
-    @staticmethod
-    def check(stream) -> None:
-        """Raise _GzipBroken if ``stream`` (or what it wraps) is a broken gzip stream at its end."""
-        raw = getattr(stream, "raw", stream)
-        if isinstance(raw, _BoundedGzip) and raw.broken is not None:
-            raise _GzipBroken(raw.broken)
-
-    def close(self) -> None:
-        self._gz.close()
-        super().close()
-
-
-class _GzipBroken(Exception):
-    """The gzip stream is cut or corrupt (python-can's readers see it as an error while iterating)."""
-
-
-class _Limited:
-    """The first ``limit`` bytes of a binary stream, for python-can's BLFReader (which only reads).
-
-    Every read is capped at the bytes left, so an object size field of 4 GB near the end
-    costs no 4 GB read buffer, and python-can stops cleanly at a BLF's break.
-    """
-
-    def __init__(self, f, limit: int):
-        self._f, self._left = f, int(limit)
-
-    def read(self, n: int = -1) -> bytes:
-        n = self._left if n is None or n < 0 else min(n, self._left)
-        if n <= 0:
-            return b""
-        data = self._f.read(n)
-        self._left -= len(data)
-        return data
-
-    def close(self) -> None:
-        self._f.close()
-
-    @property
-    def closed(self) -> bool:
-        return self._f.closed
 
 
 # ---------------------------------------------------------------- python-can readers, exact time
@@ -182,52 +88,6 @@ class _Exact:
 
     start_ns: int | None = None
     quantum_ns: int = 1
-
-
-def _blf_reader_cls():
-    can = _pc()
-
-    fd64 = can.io.blf.CAN_FD_MSG_64_STRUCT
-    fd64_size = fd64.size
-    hdr = struct.Struct("<4sHHI").unpack_from
-
-    class ExactBLFReader(can.io.blf.BLFReader, _Exact):
-        """BLFReader yielding seconds since the file start (exact to 1 ns).
-
-        CAN FD objects: ``data`` holds the payload bytes the object really carries.
-        python-can pads a ``CAN_FD_MESSAGE_64`` whose data field is shorter than its
-        valid-byte count with zeros (its issue 1905, as CANoe does); here the padding is
-        cut off again, so ``length < dlc`` marks the frame short and the signals beyond
-        the present bytes are missing instead of zero.
-        """
-
-        def __init__(self, file, **kw):
-            super().__init__(file, **kw)
-            st = self.start_timestamp
-            self.start_ns = int(round(st * 1000)) * 1_000_000 if st and st > 631152000 else None
-            self.start_timestamp = 0.0
-
-        fd64_objects = True          # set False when the integrity walk found no CAN_FD_MESSAGE_64
-
-        def _parse_data(self, data):
-            if not self.fd64_objects:
-                return super()._parse_data(data)      # no per-frame wrapper: python-can's loop alone
-            return self._parse_fd64(data)
-
-        def _parse_fd64(self, data):
-            for msg in super()._parse_data(data):
-                if msg.is_fd or len(msg.data) > 8:
-                    p = data.find(b"LOBJ", self._pos, self._pos + 8)
-                    if p >= 0:
-                        _, hsize, _, osize = hdr(data, p)
-                        if int.from_bytes(data[p + 12:p + 16], "little") == 101:
-                            (_, _, valid, _, _, _, _, _, _, _, _, _, _, ext_off, _) = fd64.unpack_from(data, p + hsize)
-                            present = max(0, min(valid, (ext_off or osize) - hsize - fd64_size))
-                            if present < len(msg.data):
-                                msg.data = msg.data[:present]
-                yield msg
-
-    return ExactBLFReader
 
 
 def _asc_reader_cls():
@@ -406,13 +266,12 @@ class _Lines:
         return self._f.closed
 
 
-def _open_python_can(path: Path, key: str, blf_limit: int | None = None):
-    """python-can reader for the suffix ``key`` (``.blf`` …), ``.gz`` decompressed on the fly.
+def _open_python_can(path: Path, key: str):
+    """python-can reader for the suffix ``key`` (``.asc`` …), ``.gz`` decompressed on the fly.
 
     The file is opened here so that the position in the (compressed) input can be
     reported to a progress bar: ``reader.rigpipe_position()`` gives bytes consumed.
-    A ``.gz`` stream is bounded by :func:`inflate_limit`; ``blf_limit`` stops a BLF at
-    its first broken object (found by :func:`blf_integrity`).
+    A ``.gz`` stream is bounded by :func:`inflate_limit`.
     """
     can = _pc()
     gz = path.name.lower().endswith(".gz")
@@ -424,10 +283,6 @@ def _open_python_can(path: Path, key: str, blf_limit: int | None = None):
         if key == ".mf4":
             src = io.BytesIO(binary.read())
             raw.close()
-        elif key == ".blf":
-            if blf_limit is None and not gz:
-                blf_limit = path.stat().st_size
-            src = binary if blf_limit is None else _Limited(binary, blf_limit)
         else:
             src = lines = _Lines(io.TextIOWrapper(binary, encoding="utf-8", errors="replace", newline=None), path)
         reader = _make_reader(can, key, src, path)
@@ -439,15 +294,7 @@ def _open_python_can(path: Path, key: str, blf_limit: int | None = None):
     return reader
 
 
-def _set_fd64(reader, report: dict) -> None:
-    """Tell the BLF reader whether the file holds CAN_FD_MESSAGE_64 objects (their padding is cut)."""
-    if "blf" in report and hasattr(reader, "fd64_objects"):
-        reader.fd64_objects = 101 in report["blf"].get("object_types", {101: 1})
-
-
 def _make_reader(can, key: str, src, path: Path):
-    if key == ".blf":
-        return _blf_reader_cls()(src)
     if key == ".asc":
         return _asc_reader_cls()(src)
     if key == ".trc":
@@ -463,225 +310,6 @@ def _make_reader(can, key: str, src, path: Path):
         r.start_ns, r.quantum_ns = None, 1
         return r
     raise InputError(f"{path}: unsupported CAN log type {key!r}")
-
-
-# ---------------------------------------------------------------- BLF integrity
-_CAN_OBJECTS = {1, 73, 86, 100, 101}    # CAN_MESSAGE, CAN_ERROR_EXT, CAN_MESSAGE2, CAN_FD_MESSAGE(_64)
-_BLF_OBJECT_NAMES = {2: "CAN_ERROR", 3: "CAN_OVERLOAD", 4: "CAN_STATISTIC", 5: "APP_TRIGGER", 6: "ENV_INTEGER",
-                     10: "LOG_CONTAINER", 11: "LIN_MESSAGE", 65: "APP_TEXT", 72: "REALTIMECLOCK", 96: "GLOBAL_MARKER",
-                     115: "TEST_STRUCTURE", 126: "ETHERNET_FRAME_EX"}
-
-
-class _InnerObjects:
-    """Counts the object types inside BLF containers (objects may span containers).
-
-    python-can's reader keeps CAN, CAN FD and CAN error objects and drops every
-    other type silently (LIN, Ethernet, markers, application text, ...); the
-    counts let the report say so.
-    """
-
-    def __init__(self, types: dict):
-        self.types = types
-        self.tail = b""
-        self.bad: int | None = None     # size of an inner object smaller than its header (python-can loops on it)
-
-    def feed(self, data: bytes) -> None:
-        buf = self.tail + data if self.tail else data
-        pos, n = 0, len(buf)
-        types = self.types
-        unpack = struct.Struct("<4sHHII").unpack_from
-        arr = np.frombuffer(buf, np.uint8)
-        while n - pos >= 16:
-            if buf[pos:pos + 4] != b"LOBJ":
-                j = buf.find(b"LOBJ", pos, pos + 8)       # objects are padded to 4 bytes
-                if j < 0:
-                    pos = n if n - pos > 8 else pos
-                    break
-                pos = j
-                continue
-            _, _, _, size, typ = unpack(buf, pos)
-            if size < 16:
-                self.bad = int(size)
-                break
-            if pos + size > n:
-                break
-            m = (n - pos) // size
-            if size % 4 == 0 and m > 8:
-                # a run of equal objects at a fixed stride (the usual case: CAN_MESSAGE, 48 bytes),
-                # checked in one numpy pass instead of one Python step per object
-                at = pos + size * np.arange(m)
-                w = arr[at[:, None] + np.arange(16)].view("<u4")       # (m, 4) words of each header
-                good = (w[:, 0] == 0x4A424F4C) & (w[:, 2] == size) & (w[:, 3] == typ)
-                run = m if good.all() else int(np.argmin(good))
-                types[typ] = types.get(typ, 0) + run
-                pos += run * size
-                continue
-            types[typ] = types.get(typ, 0) + 1
-            pos += size
-        self.tail = buf[pos:]
-
-
-def blf_integrity(path: str | Path) -> dict:
-    """Walk a BLF's object structure; report where (if anywhere) it is truncated.
-
-    python-can's ``BLFReader`` stops silently at a short read. Here every
-    top-level object header (``LOBJ``, size) is checked against the bytes
-    present, each zlib container is decompressed (bounded: at most its declared
-    size, at most :data:`MAX_BLF_CONTAINER`, and :func:`inflate_limit` for the
-    whole file, a ``.gz`` stream included) and compared with its declared
-    uncompressed size, and the header's file size is compared with the real one.
-    The file is streamed, one object at a time.
-
-    Returns
-    -------
-    dict with ``truncated`` (bool), ``at_byte`` (offset of the first incomplete
-    object or None), ``reason``, ``objects`` (complete top-level objects) and
-    ``header_file_size`` / ``file_size``.
-
-    Raises
-    ------
-    InputError for what no salvage can read around: not a BLF, a header whose
-    size field points past the end, a container beyond the decompression bounds.
-    """
-    path = Path(path)
-    disk = path.stat().st_size
-    budget = _Budget(path, disk)
-    gz = path.name.lower().endswith(".gz")
-    with open(path, "rb") as raw:
-        f = io.BufferedReader(_BoundedGzip(raw, budget), 1 << 16) if gz else raw
-        return _blf_walk(path, f, None if gz else disk, budget)
-
-
-def _skip(f, n: int) -> int:
-    """Read and drop ``n`` bytes of ``f`` in bounded chunks; bytes actually skipped."""
-    done = 0
-    while done < n:
-        got = len(f.read(min(n - done, 1 << 20)))
-        if not got:
-            break
-        done += got
-    return done
-
-
-def _blf_walk(path: Path, f, size: int | None, budget: _Budget) -> dict:
-    from can.io.blf import FILE_HEADER_STRUCT, LOG_CONTAINER, LOG_CONTAINER_STRUCT, OBJ_HEADER_BASE_STRUCT
-
-    fhs, hb, chs = FILE_HEADER_STRUCT.size, OBJ_HEADER_BASE_STRUCT.size, LOG_CONTAINER_STRUCT.size
-    out = {"truncated": False, "at_byte": None, "reason": "", "objects": 0, "file_size": size}
-    try:
-        head = f.read(fhs)
-    except _GzipBroken as exc:
-        raise InputError(f"{path}: not a readable gzip file ({exc})") from None
-    if len(head) < fhs or head[:4] != b"LOGG":
-        raise InputError(f"{path}: not a BLF file (no LOGG header)")
-    header = FILE_HEADER_STRUCT.unpack_from(head, 0)
-    out["header_file_size"] = int(header[10])
-    hs = int(header[1])
-    where = "the file" if size is not None else "the decompressed stream"
-    if hs < fhs:
-        raise InputError(f"{path}: BLF header size field (byte 4) says {hs} bytes, less than the {fhs}-byte "
-                         f"file header")
-    try:
-        got = _skip(f, hs - fhs)
-    except _GzipBroken:
-        got = -1
-    if got != hs - fhs:
-        raise InputError(f"{path}: BLF header size field (byte 4) says {hs} bytes, past the end of {where} "
-                         f"({size if size is not None else 'shorter'}{' bytes' if size is not None else ''}); "
-                         f"no object can be found")
-    pos = hs
-    unpack_obj = OBJ_HEADER_BASE_STRUCT.unpack_from
-    types: dict[int, int] = {}
-    inner = _InnerObjects(types)
-
-    def cut(at: int, reason: str, corrupt: bool = False) -> None:
-        # corrupt: the file goes on past a broken object (python-can must stop there);
-        # else the file ends inside the object (python-can reads what is there, as before)
-        out.update(truncated=True, at_byte=at, reason=reason, corrupt=corrupt)
-
-    try:
-        while True:
-            h = f.read(hb)
-            if len(h) < hb:
-                _BoundedGzip.check(f)
-            if not h:
-                break
-            if len(h) < hb:
-                if h.strip(b"\x00"):
-                    cut(pos, f"{len(h)} stray bytes after the last object")
-                break
-            sig, _, _, obj_size, obj_type = unpack_obj(h, 0)
-            if sig != b"LOBJ":
-                cut(pos, "object signature LOBJ missing", True)
-                break
-            if obj_size < hb or (size is not None and pos + obj_size > size):
-                cut(pos, f"object of {obj_size} bytes at byte {pos} but {where} ends at byte {size}"
-                    if obj_size >= hb else f"object at byte {pos} declares {obj_size} bytes, less than its "
-                                           f"{hb}-byte header", obj_size < hb)
-                break
-            if obj_type == LOG_CONTAINER:
-                if obj_size - hb > MAX_BLF_CONTAINER + (1 << 20):
-                    raise InputError(f"{path}: BLF container at byte {pos} holds {obj_size:,} bytes, more than "
-                                     f"the {MAX_BLF_CONTAINER >> 20} MiB a container may; refused")
-                body = f.read(obj_size - hb)
-                if len(body) < obj_size - hb:
-                    _BoundedGzip.check(f)
-                    cut(pos, f"object of {obj_size} bytes at byte {pos} but {where} ends at byte "
-                             f"{pos + hb + len(body)}")
-                    break
-                if len(body) < chs:
-                    cut(pos, f"container object at byte {pos} declares {obj_size} bytes, less than its "
-                             f"{hb + chs}-byte header", True)
-                    break
-                method, usize = LOG_CONTAINER_STRUCT.unpack_from(body)
-                payload = memoryview(body)[chs:]
-                dec = payload
-                if method == 2:
-                    if usize > MAX_BLF_CONTAINER:
-                        raise InputError(f"{path}: zlib container at byte {pos} declares {usize:,} uncompressed "
-                                         f"bytes, more than the {MAX_BLF_CONTAINER >> 20} MiB a container may; "
-                                         f"refused before decompressing")
-                    bound = (usize or MAX_BLF_CONTAINER) + 1
-                    z = zlib.decompressobj()
-                    try:
-                        dec = z.decompress(payload, bound)
-                    except zlib.error as exc:
-                        cut(pos, f"corrupt zlib container at byte {pos}: {exc}", True)
-                        break
-                    budget.take(len(dec), f"the zlib container at byte {pos}")
-                    if len(dec) >= bound:
-                        raise InputError(f"{path}: zlib container at byte {pos} inflates beyond its declared "
-                                         f"{usize or MAX_BLF_CONTAINER:,} bytes; refused (decompression bomb)")
-                    if not z.eof or (usize and len(dec) != usize):
-                        cut(pos, f"zlib container at byte {pos} incomplete ({len(dec)} of {usize} bytes)")
-                        break
-                if method in (0, 2):
-                    inner.feed(bytes(dec))
-                    if inner.bad is not None:
-                        cut(pos, f"an object inside the container at byte {pos} declares {inner.bad} bytes, "
-                                 f"less than its 16-byte header", True)
-                        break
-            else:
-                types[obj_type] = types.get(obj_type, 0) + 1
-                if size is not None:
-                    f.seek(obj_size - hb, 1)
-                elif _skip(f, obj_size - hb) < obj_size - hb:
-                    cut(pos, f"object of {obj_size} bytes at byte {pos} but {where} ends early")
-                    break
-            out["objects"] += 1
-            _skip(f, obj_size % 4)
-            pos += obj_size + obj_size % 4
-    except _GzipBroken as exc:
-        cut(pos, f"the gzip stream ends early or is corrupt ({exc}) after {pos} decompressed bytes")
-    if size is None:
-        out["file_size"] = pos if not out["truncated"] else None
-    other = {t: c for t, c in types.items() if t not in _CAN_OBJECTS}
-    out["object_types"] = dict(sorted(types.items()))
-    out["non_can_objects"] = int(sum(other.values()))
-    end = out["file_size"] if out["file_size"] is not None else pos
-    if not out["truncated"] and out["header_file_size"] and out["header_file_size"] > end:
-        cut(end, f"header says {out['header_file_size']} bytes, file has {end}")
-    return out
 
 
 # ---------------------------------------------------------------- frames
@@ -874,24 +502,10 @@ def read_frames(path: str | Path, *, salvage: bool = False,
     sfx = [s.lower() for s in path.suffixes]
     key = sfx[-2] if len(sfx) >= 2 and sfx[-1] == ".gz" else (sfx[-1] if sfx else "")
     report: dict = {"format": key.lstrip("."), "warnings": []}
-    if key == ".blf":
-        integ = blf_integrity(path)
-        report["blf"] = integ
-        if integ["truncated"] and not salvage:
-            raise InputError(f"{path}: truncated BLF at byte {integ['at_byte']}: {integ['reason']} "
-                             f"(pass salvage=True / --salvage to keep the frames before the break)")
-        if integ["non_can_objects"]:
-            other = {(_BLF_OBJECT_NAMES.get(t) or f"type {t}"): c for t, c in integ["object_types"].items()
-                     if t not in _CAN_OBJECTS}
-            report["warnings"].append(f"{path.name}: {integ['non_can_objects']} non-CAN BLF object(s) not read "
-                                      f"({', '.join(f'{k} ×{v}' for k, v in other.items())})")
-        if integ["truncated"]:
-            report["warnings"].append(f"{path.name}: truncated BLF at byte {integ['at_byte']} ({integ['reason']}); "
-                                      f"frames before the break kept")
-    blf_limit = report["blf"]["at_byte"] if key == ".blf" and report["blf"].get("corrupt") else None
+    if key == ".blf":        # the vectorised reader (rigpipe.io.can.blf), .blf.gz included
+        return read_blf(path, salvage=salvage, progress=progress)
     try:
-        reader = _open_python_can(path, key, blf_limit)
-        _set_fd64(reader, report)
+        reader = _open_python_can(path, key)
     except InputError:
         raise
     except Exception as exc:  # python-can raises its own parse errors, ValueError, struct.error...
@@ -943,17 +557,9 @@ def read_frames(path: str | Path, *, salvage: bool = False,
         report["unparsed_examples"] = logged.records[:5]
         report["warnings"].append(f"{path.name}: python-can skipped {logged.count} line(s)/object(s) it "
                                   f"could not parse (e.g. {logged.records[0]})")
-    if key == ".blf" and getattr(reader, "_tail", b"") and bytes(reader._tail).strip(b"\x00"):
-        report.setdefault("blf", {})["partial_object_bytes"] = len(reader._tail)
-        if not report["blf"].get("truncated"):
-            report["blf"].update(truncated=True, reason="last object incomplete")
-            if not salvage:
-                raise InputError(f"{path}: truncated BLF: the last object is incomplete "
-                                 f"(pass salvage=True / --salvage to keep the frames before the break)")
-            report["warnings"].append(f"{path.name}: truncated BLF, last object incomplete")
     start_ns = getattr(reader, "start_ns", None)
     q = int(getattr(reader, "quantum_ns", 1))
-    base = 1 if key in (".blf", ".asc", ".log") else int(getattr(reader, "channel_base", 0))
+    base = 1 if key in (".asc", ".log") else int(getattr(reader, "channel_base", 0))
     frames, t, short, short_ex, dlc_over_8, dropped = assemble_frames(rows, datas, key, names, base, path, salvage)
     del rows, datas
     if dropped:
@@ -984,8 +590,8 @@ def read_frames(path: str | Path, *, salvage: bool = False,
         "time_exact": key != ".csv",
         "absolute_time": frames.absolute,
     })
-    if not len(frames) and (report.get("broken_at_frame") or report.get("blf", {}).get("truncated")):
-        why = report["blf"]["reason"] if report.get("blf", {}).get("truncated") else report["warnings"][-1]
+    if not len(frames) and report.get("broken_at_frame"):
+        why = report["warnings"][-1]
         raise InputError(f"{path}: no frame could be read before the break ({why})")
     if names:
         report["channels"] = dict(names)
