@@ -8,6 +8,7 @@ salvage never loses what the strict read kept). Memory is checked by the callers
 """
 from __future__ import annotations
 
+import struct
 import tempfile
 import time
 from pathlib import Path
@@ -72,6 +73,78 @@ def seed_blf() -> bytes:
     extra = blf_container(fd, method=0)
     body = raw[144:] + extra
     return blf_header(len(body), 144 + len(body), n + 2, 1767225600_000_000_000, 1767225600_031_000_000) + body
+
+
+# ------------------------------------------------------------------ hand-built BLF objects
+T0_NS = 1767225600_000_000_000
+
+
+def obj(typ: int, body: bytes, ts: int, *, hver: int = 1, flags: int = 2) -> bytes:
+    """One object (header version 1 or 2, time flags 2 = 1 ns, 1 = 10 µs), padded to 4 bytes."""
+    if hver == 1:
+        head = struct.pack("<IHHQ", flags, 0, 0, ts)
+    else:
+        head = struct.pack("<IBxHQ8x", flags, 0, 0, ts)
+    size = 16 + len(head) + len(body)
+    return struct.pack("<4sHHII", b"LOBJ", 16 + len(head), hver, size, typ) + head + body + bytes(size % 4)
+
+
+def can_msg(can_id: int, data: bytes, *, channel: int = 1, ext: bool = False, remote: bool = False,
+            dlc: int | None = None) -> bytes:
+    return struct.pack("<HBBL8s", channel, 0x80 if remote else 0, len(data) if dlc is None else dlc,
+                       can_id | (0x80000000 if ext else 0), data)
+
+
+def can_fd_msg(can_id: int, data: bytes, dlc_code: int, *, channel: int = 1, edl: bool = True) -> bytes:
+    return struct.pack("<HBBLLBBB5x64s", channel, 0, dlc_code, can_id, 0, 0, 1 if edl else 0, len(data), data)
+
+
+def blf_file(inner: bytes, *, split: int | None = None, method: int = 2, extra: bytes = b"") -> bytes:
+    """A BLF whose containers hold ``inner`` cut every ``split`` bytes (mid-object), then ``extra``."""
+    from rigpipe.io.can.blf_writer import blf_container, blf_header
+
+    split = split or len(inner) or 1
+    body = b"".join(blf_container(inner[i:i + split], method=method) for i in range(0, len(inner), split)) + extra
+    return blf_header(len(body), 144 + len(inner), 0, T0_NS, T0_NS) + body
+
+
+def mixed_inner(n: int = 300, seed: int = 0) -> bytes:
+    """Classic, extended, remote, CAN FD (100 and 101), error frames, markers; v1 and v2 headers, 1 ns and 10 µs."""
+    from rigpipe.io.can.blf_writer import blf_fd64_object
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        hv = 1 + int(rng.integers(0, 2))
+        fl = 2 if rng.random() < 0.7 else 1
+        ts = 1000 * k + int(rng.integers(0, 999)) if fl == 2 else 10 * k
+        kind = int(rng.integers(0, 7))
+        payload = bytes(rng.integers(0, 256, 64, dtype=np.uint8))
+        if kind == 0:
+            b = can_msg(0x100 + k % 50, payload[:int(rng.integers(0, 9))], channel=1 + k % 3)
+            out.append(obj(1, b, ts, hver=hv, flags=fl))
+        elif kind == 1:
+            b = can_msg(0x18FF0000 + k, payload[:8], ext=True, channel=2)
+            out.append(obj(86, b, ts, hver=hv, flags=fl))
+        elif kind == 2:
+            out.append(obj(1, can_msg(0x7FF, b"", remote=True, dlc=4), ts, hver=hv, flags=fl))
+        elif kind == 3:
+            code = int(rng.integers(0, 16))
+            ln = [0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64][code]
+            out.append(obj(100, can_fd_msg(0x123, payload[:ln], code, edl=bool(k % 5)), ts, hver=hv, flags=fl))
+        elif kind == 4:
+            code = int(rng.integers(9, 16))
+            ln = [12, 16, 20, 24, 32, 48, 64][code - 9]
+            o = blf_fd64_object(0x124, code, payload[:ln], channel=1 + k % 2, ts_ns=ts)
+            if hv == 2 or fl == 1:        # re-header: blf_fd64_object writes version 1, 1 ns
+                o = obj(101, o[32:32 + 40 + ln], ts, hver=hv, flags=fl)
+            out.append(o)
+        elif kind == 5:
+            b = struct.pack("<HHLBBBxLLH2x8s", 1, 0, 0, 0, 0, int(rng.integers(0, 16)), 0, 0x42, 0, payload[:8])
+            out.append(obj(73, b, ts, hver=hv, flags=fl))
+        else:
+            out.append(obj(96, bytes(40) + b"marker", ts, hver=hv, flags=fl))        # GLOBAL_MARKER
+    return b"".join(out)
 
 
 _DB = None

@@ -198,3 +198,46 @@ def test_regression_files():
         want = next((ln.split(" ", 1)[1] for ln in expect if ln.split(" ", 1)[0] == p.name), None)
         if want is not None:
             assert want in out, (p.name, out)
+
+
+_SEED_SPLIT = None
+
+
+def _seed_split() -> bytes:
+    """Mixed objects (v1/v2 headers, 1 ns/10 µs, classic/FD/FD64/error/marker) in containers cut mid-object."""
+    global _SEED_SPLIT
+    if _SEED_SPLIT is None:
+        inner = F.mixed_inner(80, seed=11)
+        _SEED_SPLIT = F.blf_file(inner, split=701)
+    return _SEED_SPLIT
+
+
+@SETTINGS
+@given(st.integers(0, 10 ** 6), st.lists(st.tuples(st.integers(0, 10 ** 6), st.integers(0, 255)), max_size=6),
+       st.integers(1, 64), st.booleans())
+def test_vectorised_blf_parser_truncated_or_corrupted(cut, flips, batch, salvage):
+    """The vectorised parser (BlfFrames, batches of 1..64 frames) on a cut and byte-flipped file:
+    a one-line InputError naming the file, or batches of ≤ ``batch`` frames whose count is the
+    report's; a damaged file read with salvage always says so in a warning with the byte."""
+    import tempfile
+
+    from rigpipe.errors import InputError
+    from rigpipe.io.can.blf import BlfFrames
+
+    b = bytearray(_seed_split())
+    b = b[: 144 + cut % (len(b) - 143)]
+    for at, v in flips:
+        b[at % len(b)] = v
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "f.blf"
+        p.write_bytes(bytes(b))
+        it = BlfFrames(p, salvage=salvage, batch_frames=batch)
+        try:
+            sizes = [len(x) for x in it]
+        except InputError as exc:
+            assert "\n" not in str(exc) and "f.blf" in str(exc)
+            return
+        assert all(0 < s <= batch for s in sizes) and sum(sizes) == it.report["frames"]
+        blf = it.report["blf"]
+        if blf["truncated"]:
+            assert salvage and any(f"at byte {blf['at_byte']}" in w for w in it.report["warnings"])
