@@ -6,14 +6,21 @@ of a multiplexed message are generated in a temp dir (nothing is committed).
 * decode: :func:`rigpipe.io.can.decode.decode_frames` + every signal, against
   per-frame ``cantools`` ``Database.decode_message`` on the same frames
   (target ≥ 20×);
-* read: :func:`rigpipe.io.can.readers.read_frames` of a 1 M-frame BLF,
-  against iterating python-can's ``BLFReader`` alone (the floor: reading is
-  bounded by python-can's reader).
+* read: the vectorised BLF reader (:class:`rigpipe.io.can.blf.BlfFrames`, and
+  :func:`~rigpipe.io.can.readers.read_frames` = the same + one concatenation) of a
+  ``N_READ``-frame BLF, against iterating python-can's ``BLFReader`` and against the
+  python-can path rigpipe used before (python-can iteration + ``assemble_frames``);
+  target ≥ 10× python-can's iteration;
+* read + decode against python-can + cantools;
+* peak RSS of streaming a 1 M and a 4 M-frame BLF through ``BlfFrames`` + decoding each
+  batch (each in its own interpreter; flat = bounded batches), and of ``read_frames``
+  (whole file in memory, for contrast).
 
 Prints a small table of ratios measured in this run.
 """
 from __future__ import annotations
 
+import subprocess
 import sys
 import tempfile
 import time
@@ -27,9 +34,11 @@ from rigpipe.io.can.blf_writer import BUNDLED_DBC, write_blf  # noqa: E402
 from rigpipe.io.can.database import CanDatabase, load_database  # noqa: E402
 from rigpipe.io.can.decode import decode_frames  # noqa: E402
 from rigpipe.io.can.frames import MAX_DATA, FrameArrays  # noqa: E402
-from rigpipe.io.can.readers import read_frames  # noqa: E402
+from rigpipe.io.can.blf import BlfFrames  # noqa: E402
+from rigpipe.io.can.readers import assemble_frames, read_frames  # noqa: E402
 
 N = 1_000_000
+N_READ = 2_000_000        # frames of the read benchmark's BLF (~100 MB uncompressed, ~45 MB on disk)
 MUX = '''VERSION ""
 NS_ :
 BS_:
@@ -100,24 +109,109 @@ def main() -> None:
         f2 = make_frames(mux_db.databases[0], N, rng)
         r2 = bench_decode(mux_db, f2, "multiplexed (4 mux values)")
 
-        blf = write_blf(Path(d) / "big.blf", f1)
-        import can
-
-        t = time.perf_counter()
-        n_pc = sum(1 for _ in can.BLFReader(str(blf)))
-        t_pc = time.perf_counter() - t
-        t = time.perf_counter()
-        fr, _ = read_frames(blf)
-        t_rd = time.perf_counter() - t
-        assert n_pc == len(fr) == N
-        print("\nread a 1 M-frame BLF (seconds): python-can BLFReader iteration vs rigpipe read_frames")
-        print(f"  python-can iteration {t_pc:7.2f} s ({N / t_pc / 1e3:6.0f} kframes/s)")
-        print(f"  read_frames          {t_rd:7.2f} s ({N / t_rd / 1e3:6.0f} kframes/s)  = {t_rd / t_pc:.2f}x python-can")
-        print(f"  read + decode        {t_rd + r1[1]:7.2f} s  vs python-can + cantools {t_pc + r1[0]:7.2f} s "
-              f"({(t_pc + r1[0]) / (t_rd + r1[1]):.1f}x)")
+        blf = Path(d) / "big.blf"
+        fr_big = FrameArrays.concatenate([f1, f1])            # N_READ frames, times made increasing
+        fr_big.time_ns = f1.time_ns[0] + np.arange(len(fr_big), dtype=np.int64) * 250_000
+        write_blf(blf, fr_big)
+        del fr_big
+        n_read = 2 * N
+        bench_read(blf, n_read, r1)
+        print("\npeak RSS, streaming BlfFrames + decoding each batch vs read_frames (whole file), own interpreter:")
+        for n in (1_000_000, 4_000_000):
+            p = Path(d) / f"rss{n}.blf"
+            _child(f"write {p} {n}")
+            s = _child(f"stream {p} {n}")
+            w = _child(f"whole {p} {n}")
+            print(f"  {n / 1e6:3.0f} M frames: streaming {s:6.0f} MB   read_frames {w:6.0f} MB")
+            p.unlink()
         ok = min(r1[0] / r1[1], r2[0] / r2[1]) >= 20
         print(f"\ndecode target >= 20x: {'met' if ok else 'NOT met'}")
 
 
+def bench_read(blf: Path, n: int, r1) -> None:
+    import can
+
+    def best(fn, k=2):
+        out = float("inf")
+        for _ in range(k):         # best of k: the machine is shared, noise only adds time
+            t = time.perf_counter()
+            got = fn()
+            out = min(out, time.perf_counter() - t)
+        assert got == n, got
+        return out
+
+    def old_path():                # what read_frames did before: python-can iteration + assemble_frames
+        rows, datas = [], []
+        app, dapp = rows.append, datas.append
+        for m in can.BLFReader(str(blf)):
+            app((m.timestamp, m.arbitration_id, m.is_extended_id, m.is_fd, m.is_remote_frame,
+                 m.is_error_frame, m.dlc, m.channel))
+            dapp(m.data)
+        return len(assemble_frames(rows, datas, ".blf", {}, 1, blf)[0])
+
+    t_pc = best(lambda: sum(1 for _ in can.BLFReader(str(blf))), 1)
+    t_old = best(old_path, 1)
+    t_st = best(lambda: sum(len(b) for b in BlfFrames(blf)))
+    t_rd = best(lambda: len(read_frames(blf)[0]))
+    print(f"\nread a {n / 1e6:.0f} M-frame BLF ({blf.stat().st_size / 1e6:.0f} MB): frames/s, ratio to python-can "
+          f"BLFReader iteration (target >= 10x)")
+    for label, tt in (("python-can BLFReader iteration", t_pc), ("python-can + assemble_frames (old)", t_old),
+                      ("BlfFrames (streaming batches)", t_st), ("read_frames (one FrameArrays)", t_rd)):
+        print(f"  {label:36s} {tt:7.2f} s {n / tt / 1e3:8.0f} kframes/s  {t_pc / tt:6.1f}x")
+    per = n / N          # decode figures r1 are for N frames
+    print(f"  read + decode {t_rd + per * r1[1]:7.2f} s  vs python-can + cantools {t_pc + per * r1[0]:7.2f} s "
+          f"({(t_pc + per * r1[0]) / (t_rd + per * r1[1]):.1f}x)")
+    print(f"\nBLF read target >= 10x python-can: {'met' if t_pc / t_st >= 10 else 'NOT met'} "
+          f"({t_pc / t_st:.1f}x streaming, {t_pc / t_rd:.1f}x read_frames)")
+
+
+def _child(args: str) -> float:
+    """Run ``python bench_can.py --child ARGS`` and return its peak RSS in MB."""
+    out = subprocess.run([sys.executable, __file__, "--child", *args.split()], capture_output=True, text=True,
+                         check=True).stdout
+    return float(out.split()[-1])
+
+
+def child(what: str, path: str, n: int) -> None:
+    import resource
+
+    p = Path(path)
+    rig_db = CanDatabase([load_database(BUNDLED_DBC)], [BUNDLED_DBC])
+    if what == "write":
+        from rigpipe.io.can.blf_writer import blf_header
+
+        rng = np.random.default_rng(1)
+        step = 500_000
+        body = bytearray()
+        for k in range(0, n, step):         # containers of 128 KiB written batch by batch (bounded)
+            f = make_frames(rig_db.databases[0], min(step, n - k), rng)
+            f.time_ns = 1_767_225_600_000_000_000 + (k + np.arange(len(f), dtype=np.int64)) * 250_000
+            tmp = p.with_suffix(".part.blf")
+            write_blf(tmp, f, start_ns=1_767_225_600_000_000_000)
+            raw = tmp.read_bytes()
+            body += raw[144:]
+            tmp.unlink()
+            del f, raw
+        p.write_bytes(blf_header(len(body), 144 + 48 * n, n, 1_767_225_600_000_000_000,
+                                 1_767_225_600_000_000_000 + n * 250_000) + body)
+    elif what == "stream":
+        got = 0
+        for b in BlfFrames(p):
+            res = decode_frames(b, rig_db)
+            for dm in res.messages.values():
+                dm.signal(dm.decoder.message.signals[0].name)
+            got += len(b)
+        assert got == n
+    else:
+        fr, _ = read_frames(p)
+        assert len(fr) == n
+    # VmHWM: this interpreter's own peak (ru_maxrss would include the parent's RSS at fork)
+    hwm = next((ln.split()[1] for ln in open("/proc/self/status") if ln.startswith("VmHWM:")), None)
+    print(int(hwm) / 1024 if hwm else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+
+
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:2] == ["--child"]:
+        child(sys.argv[2], sys.argv[3], int(sys.argv[4]))
+    else:
+        main()

@@ -334,3 +334,44 @@ def test_gz_blf_and_zlib_of_a_container(tmp_path):
     b, _, _ = ours(q)
     assert np.array_equal(a.time_ns, b.time_ns) and np.array_equal(a.data, b.data) and len(a) > 50
     assert zlib.decompress(zlib.compress(inner)) == inner          # (the container bytes are plain zlib)
+
+
+# ------------------------------------------------------------------ streaming into channels
+def _same_channels(a, b):
+    assert [c.name for c in a] == [c.name for c in b]
+    for x, y in zip(a, b):
+        assert np.array_equal(x.time_ns, y.time_ns), x.name
+        assert x.columns.keys() == y.columns.keys() and all(np.array_equal(x.columns[k], y.columns[k]) for k in x.columns)
+        assert (x.blocks is None) == (y.blocks is None) and (x.blocks is None or np.array_equal(x.blocks, y.blocks))
+        assert x.meta == y.meta and x.unit == y.unit and x.kind == y.kind
+
+
+def test_blf_decoded_batch_by_batch_equals_the_whole_file(tmp_path):
+    """read() of a BLF decodes per batch (frames never all held): channels, counts and warnings equal
+    those of decoding the whole file's frames at once; iter_blocks' fragments put together equal read()."""
+    from rigpipe.io.can.channels import channels_from_frames
+    from rigpipe.io.can.readers import CanLogReader
+    from rigpipe.rig import load_rig
+
+    if not REC.exists():
+        pytest.skip("recordings/can_rig.blf absent")
+    rig = load_rig(REC.with_name("can_rig.rig.toml"))
+    reader = CanLogReader(REC)
+    fr, rep = read_frames(REC)
+    whole = channels_from_frames(fr, rig, rep, rig_dir=REC.parent, source=str(REC),
+                                 rig_toml=reader.read_rig_toml(), salvage=False)
+    reader.BATCH_FRAMES = 97                      # ~44 batches: frame counters, clocks, counts across batches
+    streamed = reader.read(rig)
+    _same_channels(streamed.channels, whole.channels)
+    assert streamed.unknown == whole.unknown and streamed.warnings == whole.warnings
+    assert streamed.stats == whole.stats
+    reader.FRAGMENT_SAMPLES = 300
+    frags = list(reader.iter_blocks(rig))
+    assert max(f.time_ns.size for f in frags) <= 300 and reader.read_info.channels == []
+    assert reader.read_info.unknown == whole.unknown
+    for c in whole.channels:
+        mine = [f for f in frags if f.name == c.name]
+        t = np.concatenate([f.time_ns for f in mine])
+        assert np.array_equal(t, c.time_ns) and all(np.all(np.diff(f.time_ns) >= 0) for f in mine)
+        for k in c.columns:
+            assert np.array_equal(np.concatenate([f.columns[k] for f in mine]), c.columns[k])

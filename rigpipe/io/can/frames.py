@@ -108,27 +108,47 @@ def frame_bits(frames: FrameArrays) -> np.ndarray:
     return np.where(frames.is_error, 20, bits).astype(np.int64)
 
 
+class BusLoad:
+    """Bus load per channel, accumulated over frame batches (:func:`bus_load` of their concatenation)."""
+
+    def __init__(self):
+        self.per: dict[int, list] = {}          # channel -> [frames, error, remote, bits, t_min, t_max]
+
+    def add(self, frames: FrameArrays) -> "BusLoad":
+        if len(frames) == 0:
+            return self
+        bits = frame_bits(frames)
+        for ch in np.unique(frames.channel):
+            m = frames.channel == ch
+            t = frames.time_ns[m]
+            row = [int(m.sum()), int((frames.is_error & m).sum()), int((frames.is_remote & m).sum()),
+                   int(bits[m].sum()), int(t.min()), int(t.max())]
+            old = self.per.get(int(ch))
+            if old is not None:
+                row = [*(a + b for a, b in zip(old[:4], row[:4])), min(old[4], row[4]), max(old[5], row[5])]
+            self.per[int(ch)] = row
+        return self
+
+    def result(self, bitrate: float = 500_000.0) -> dict:
+        out: dict = {}
+        for ch in sorted(self.per):
+            n, err, rtr, nb, lo, hi = self.per[ch]
+            dur = (hi - lo) * 1e-9 if n > 1 else 0.0
+            out[ch] = {
+                "frames": n,
+                "error_frames": err,
+                "remote_frames": rtr,
+                "duration_s": dur,
+                "frames_per_s": (n - 1) / dur if dur > 0 else None,
+                "bitrate_assumed": bitrate,
+                "bus_load": nb / (bitrate * dur) if dur > 0 else None,
+            }
+        return out
+
+
 def bus_load(frames: FrameArrays, bitrate: float = 500_000.0) -> dict:
     """Bus load per channel: fraction of the bit time occupied, frames/s, error frames.
 
     ``load = Σ bits / (bitrate · duration)`` with bits from :func:`frame_bits`.
     """
-    out: dict = {}
-    if len(frames) == 0:
-        return out
-    bits = frame_bits(frames)
-    for ch in np.unique(frames.channel):
-        m = frames.channel == ch
-        t = frames.time_ns[m]
-        dur = (int(t.max()) - int(t.min())) * 1e-9 if t.size > 1 else 0.0
-        nb = int(bits[m].sum())
-        out[int(ch)] = {
-            "frames": int(m.sum()),
-            "error_frames": int((frames.is_error & m).sum()),
-            "remote_frames": int((frames.is_remote & m).sum()),
-            "duration_s": dur,
-            "frames_per_s": (int(m.sum()) - 1) / dur if dur > 0 else None,
-            "bitrate_assumed": bitrate,
-            "bus_load": nb / (bitrate * dur) if dur > 0 else None,
-        }
-    return out
+    return BusLoad().add(frames).result(bitrate)

@@ -52,13 +52,13 @@ import logging
 import re
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 
 from rigpipe.errors import InputError
-from rigpipe.io.base import Reader, ReadResult, check_input_file, register_reader
-from rigpipe.io.can.blf import blf_integrity, read_blf  # noqa: F401  (blf_integrity re-exported)
+from rigpipe.io.base import RawChannel, Reader, ReadResult, check_input_file, register_reader
+from rigpipe.io.can.blf import BATCH_FRAMES, BlfFrames, blf_integrity, read_blf  # noqa: F401  (blf_integrity re-exported)
 from rigpipe.io.can.frames import MAX_DATA, FrameArrays, bus_load
 from rigpipe.io.can.inflate import (  # noqa: F401  (re-exported: tests and callers import them here)
     INFLATE_FLOOR, MAX_BLF_CONTAINER, MAX_INFLATE_RATIO, _Budget, _BoundedGzip, _GzipBroken, inflate_limit)
@@ -641,12 +641,51 @@ class CanLogReader(Reader):
         p = self.rig_toml_path()
         return p.read_text(encoding="utf-8") if p.exists() else None
 
-    def read(self, rig, *, salvage: bool = False, progress=None) -> ReadResult:
-        from rigpipe.io.can.channels import channels_from_frames
+    #: samples per RawChannel fragment handed on by :meth:`iter_blocks`
+    FRAGMENT_SAMPLES = 1 << 18
+    #: most frames per decoded batch of a BLF (rigpipe.io.can.blf.BATCH_FRAMES)
+    BATCH_FRAMES = BATCH_FRAMES
 
+    def _is_blf(self) -> bool:
+        return self.path.name.lower().endswith((".blf", ".blf.gz"))
+
+    def read(self, rig, *, salvage: bool = False, progress=None) -> ReadResult:
+        """Whole channels. A BLF is decoded batch by batch as it is read (the frames of the whole
+        file are never held, only the sensors' decoded samples); other formats through
+        :func:`read_frames`."""
+        from rigpipe.io.can.channels import CanDecodeStream, channels_from_frames
+
+        kw = dict(source=str(self.path), rig_toml=self.read_rig_toml(), salvage=salvage)
+        if self._is_blf():
+            stream = CanDecodeStream(rig, rig_dir=self.rig_toml_path().parent, report={})
+            frames = BlfFrames(self.path, salvage=salvage, progress=progress, batch_frames=self.BATCH_FRAMES)
+            for batch in frames:
+                stream.feed(batch)
+            return stream.channels(frames.report, **kw)
         frames, report = read_frames(self.path, salvage=salvage, progress=progress)
-        return channels_from_frames(frames, rig, report, rig_dir=self.rig_toml_path().parent,
-                                    source=str(self.path), rig_toml=self.read_rig_toml(), salvage=salvage)
+        return channels_from_frames(frames, rig, report, rig_dir=self.rig_toml_path().parent, **kw)
+
+    def iter_blocks(self, rig, *, salvage: bool = False, progress=None) -> Iterator[RawChannel]:
+        """The channels as fragments of at most :attr:`FRAGMENT_SAMPLES` samples, each channel's in
+        time order per bus, after the log is decoded (BLF: batch by batch, see :meth:`read`).
+
+        The sensors' clocks (device time stamps, SYNC counters) are fitted over the whole
+        channel, so fragments are handed on once every batch is decoded; :attr:`read_info`
+        then holds the warnings, unknown identifiers and stats (``channels`` empty).
+        """
+        res = self.read(rig, salvage=salvage, progress=progress)
+        chans, res.channels = res.channels, []
+        self.read_info = res
+        chans.reverse()
+        step = self.FRAGMENT_SAMPLES
+        while chans:                   # handed on one by one, so the consumer can free each
+            ch = chans.pop()
+            n = int(ch.time_ns.size)
+            for a in range(0, max(n, 1), step):
+                sl = slice(a, a + step)
+                yield RawChannel(name=ch.name, kind=ch.kind, time_ns=ch.time_ns[sl],
+                                 columns={k: v[sl] for k, v in ch.columns.items()}, unit=ch.unit, meta=ch.meta,
+                                 blocks=None if ch.blocks is None else ch.blocks[sl])
 
 
 # ---------------------------------------------------------------- info
