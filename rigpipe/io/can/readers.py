@@ -1,10 +1,13 @@
 """CAN log readers: Vector ASC/BLF, PEAK TRC, candump ``.log``, python-can CSV, ASAM MF4.
 
-Each format is read through python-can's reader for it (the classes behind
+A BLF (``.blf``, ``.blf.gz``) is read by rigpipe's vectorised, streaming
+reader (:mod:`rigpipe.io.can.blf`, 10–20× python-can's ``BLFReader``); every
+other format through python-can's reader for it (the classes behind
 ``can.LogReader``; ``.gz`` variants through :mod:`gzip`, as ``can.LogReader``
-does) into a :class:`~rigpipe.io.can.frames.FrameArrays`, then decoded with
-the rig's databases (:mod:`rigpipe.io.can.decode`) into ``RawChannel``
-objects for the store.
+does). Either way the frames become a :class:`~rigpipe.io.can.frames.FrameArrays`,
+decoded with the rig's databases (:mod:`rigpipe.io.can.decode`) into
+``RawChannel`` objects for the store (a BLF batch by batch:
+:class:`~rigpipe.io.can.channels.CanDecodeStream`).
 
 Time is kept exact in int64 ns where the format allows: python-can adds a
 float64 epoch start to every timestamp, and float64 epoch seconds have a
@@ -26,9 +29,10 @@ CSV       python-can ``repr(float)`` epoch s         float64 (≈ 240 ns), flagg
 Checks python-can does not make (counted in ``ReadResult.stats``):
 
 * a truncated or corrupt BLF (python-can stops silently or raises
-  ``struct.error``): the object structure is walked as a stream and the
-  container sizes checked; raises :class:`InputError` unless ``salvage=True``
-  (then the frames before the break are kept, with a warning);
+  ``struct.error``): the object structure is walked as it is read and the
+  container sizes checked; raises :class:`InputError` naming the byte unless
+  ``salvage=True`` (then the complete frames before the break are kept, with a
+  warning);
 * decompression is bounded (:func:`inflate_limit`, :data:`MAX_BLF_CONTAINER`),
   text lines too (:data:`MAX_LINE`);
 * frames whose data is shorter than their DLC (any format; BLF CAN FD objects
