@@ -307,7 +307,7 @@ def test_damaged_inner_signature_names_the_container(tmp_path):
     assert blf_integrity(p)["truncated"]
 
 
-def test_batches_are_bounded_and_frames_flat(tmp_path):
+def test_batches_are_bounded(tmp_path):
     """A log of 300 k frames in batches of ≤ BATCH_FRAMES: no batch larger, the sum is every frame."""
     n = 300_000
     data = np.zeros((n, MAX_DATA), np.uint8)
