@@ -190,13 +190,14 @@ def test_docs_cite_nothing_outside_the_repository():
     assert (ROOT / "docs" / "references.md").exists() and (ROOT / "docs" / "encoder-noise.md").exists()
 
 
-def test_readme_states_the_bundled_recordings_duration():
-    """The README's "0.75 s each" is the bundled recordings' own duration (synth metadata)."""
+def test_docs_state_the_bundled_recordings_duration():
+    """The compare page's "0.75 s each" (the worked example of `make demo`, moved there from the
+    README) is the bundled recordings' own duration (synth metadata)."""
     from mcap.reader import make_reader
 
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    stated = re.search(r"40 MHz counter, ([\d.]+) s each", readme)
-    assert stated, "the README no longer states the duration of the bundled recordings"
+    page = (ROOT / "docs" / "compare.md").read_text(encoding="utf-8")
+    stated = re.search(r"40 MHz counter, ([\d.]+) s each", page)
+    assert stated, "docs/compare.md no longer states the duration of the bundled recordings"
     for name in ("seed003_unmodified", "seed003_modified"):
         with open(ROOT / "recordings" / f"{name}.mcap", "rb") as fh:
             meta = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}

@@ -136,8 +136,11 @@ def build_fe_system(spec, pinion_torque_Nm: float, params: dict, layout: dict, e
     exc : MeshExcitation (transverse k(t), e(t) over one mesh period)
     where : prefix of error messages (the layout file)
 
-    Returns ``(system, info)`` with ``info`` holding the geometry, torque, teeth
-    and the rotation sign used by :func:`fe_result`.
+    Returns
+    -------
+    tuple
+        ``(system, info)`` with ``info`` holding the geometry, torque, teeth
+        and the rotation sign used by :func:`fe_result`.
     """
     from rigpipe.dynamics.mesh import equivalent_mass, mesh_damping, mesh_geometry
 
