@@ -64,6 +64,27 @@ def _disp(objective: str):
     return unit, f
 
 
+#: readable names of the objectives, for axis labels (the unit comes from design_map.UNITS)
+OBJECTIVE_NAMES = {"lste_pp": "LSTE peak-to-peak", "lste_mean": "mean LSTE",
+                   **{f"lste_h{h}": f"LSTE mesh harmonic {h}" for h in range(1, 6)},
+                   "vef_pp": "vibration exciting force peak-to-peak", "k_mean": "mean mesh stiffness per face width",
+                   "k_min": "minimum mesh stiffness per face width", "contact_loss": "contact loss",
+                   "contact_loss_tau": "contact loss share of the mesh cycle",
+                   "contact_loss_xi": "contact loss position", "unloaded_share_max": "largest unloaded share",
+                   "peak_line_load": "peak line load", "rms_mesh_force": "RMS dynamic mesh force",
+                   "rms_dte": "RMS DTE", "rms_loa_acc": "RMS LOA acceleration",
+                   "loa_rms_change": "change of the RMS LOA acceleration"}
+
+
+def objective_label(objective: str) -> str:
+    """Axis label of an objective with its shown unit (``"LSTE peak-to-peak (µm)"``); a
+    dimensionless objective is labelled ``(–)``."""
+    from rigpipe.viz.plotstyle import label
+
+    unit, _ = _disp(objective)
+    return label(OBJECTIVE_NAMES.get(objective, objective.replace("_", " ")), unit or "–")
+
+
 def _display(objective: str, v, face_width: float):
     unit, f = _disp(objective)
     if f is None:                    # stiffness per face width, N/(mm·µm)
@@ -83,111 +104,120 @@ def _panels(dm, opt) -> list[tuple[int, ...]]:
 
 
 def map_figure(dm, objective: str, opt: dict, face_width: float, title: str, target: float | None = None):
-    """The map as a matplotlib figure: heat map(s) of the objective over the first two axes with
-    iso-lines, the optimum (★), the baseline pair's own point (◆, ``meta["baseline_point"]``) and,
-    with ``target`` (display units), the iso-line of that value (red dashed); a line for one axis."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """The map as a matplotlib figure in the rigpipe style (:mod:`rigpipe.viz.plotstyle`): heat
+    map(s) of the objective over the first two axes with iso-lines, the optimum (★), the baseline
+    pair's own point (◆, ``meta["baseline_point"]``) and, with ``target`` (display units), the
+    iso-line of that value (red dashed); a line for one axis. Every axis and the colour bar are
+    labelled with their unit (:func:`rigpipe.viz.plotstyle.parameter_label`, :func:`objective_label`)."""
     import numpy as np
 
+    from rigpipe.viz import plotstyle
+
     unit, _ = _disp(objective)
+    zlabel = objective_label(objective)
     z = _display(objective, dm.grid(objective).astype(float), face_width)
     base = dm.meta.get("baseline_point") or {}
     a0 = dm.axes[0]
-    if len(dm.axes) == 1:
-        fig, ax = plt.subplots(figsize=(7, 5))
-        ax.plot(a0.values, z, "o-", lw=1.4, ms=3)
-        ax.plot(opt["point"][a0.name], _display(objective, opt["value"], face_width), "r*", ms=14, label="optimum")
+    with plotstyle.style() as plt:
+        if len(dm.axes) == 1:
+            fig, ax = plt.subplots(figsize=(7, 5), layout="constrained")
+            ax.plot(a0.values, z, "o-", lw=1.4, ms=3)
+            ax.plot(opt["point"][a0.name], _display(objective, opt["value"], face_width), "r*", ms=14, label="optimum")
+            if target is not None:
+                ax.axhline(target, color="r", ls="--", lw=1, label=f"target {target:g} {unit}")
+            ax.set_xlabel(plotstyle.parameter_label(a0.name)); ax.set_ylabel(zlabel); ax.legend()
+            ax.set_title(title, fontsize=8)
+            return fig
+        a1 = dm.axes[1]
+        panels = _panels(dm, opt)
+        fig, axs = plt.subplots(1, len(panels), figsize=(6.2 * len(panels) + 0.8, 5), squeeze=False,
+                                layout="constrained")
+        finite = z[np.isfinite(z)]
+        vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+        x, y = np.asarray(a1.values), np.asarray(a0.values)
+        opt_idx = tuple(int(i) for i in np.unravel_index(opt["index"], dm.shape)[2:])
+        for ax, rest in zip(axs[0], panels):
+            ax.grid(False)                                   # a heat map needs no grid over it
+            sl = z[(slice(None), slice(None)) + rest]
+            pc = ax.pcolormesh(x, y, sl, shading="nearest", cmap="viridis", vmin=vmin, vmax=vmax)
+            ok = np.isfinite(sl)
+            if min(sl.shape) >= 2 and ok.all() and np.ptp(sl) > 0:
+                cs = ax.contour(x, y, sl, levels=8, colors="w", linewidths=0.8)
+                ax.clabel(cs, fontsize=7, fmt="%.3g")
+                if target is not None and sl.min() <= target <= sl.max():
+                    ct = ax.contour(x, y, sl, levels=[target], colors="r", linewidths=1.8, linestyles="--")
+                    ax.clabel(ct, fontsize=8, fmt=lambda v: f"target {v:g} {unit}")
+            if rest == opt_idx:
+                ax.plot(opt["point"][a1.name], opt["point"][a0.name], "r*", ms=16, mec="k", label="optimum")
+            bx, by = base.get(a1.name), base.get(a0.name)
+            on_panel = all(base.get(a.name) is not None and math.isclose(base[a.name], a.values[i], abs_tol=1e-9)
+                           for a, i in zip(dm.axes[2:], rest))
+            if bx is not None and by is not None and on_panel:
+                ax.plot(bx, by, "D", color="orange", ms=9, mec="k", label="baseline pair (as given)")
+            ax.set_xlabel(plotstyle.parameter_label(a1.name)); ax.set_ylabel(plotstyle.parameter_label(a0.name))
+            if len(dm.axes) > 2:
+                ax.set_title(", ".join(f"{plotstyle.parameter_label(a.name)} = {a.values[i]:g}"
+                                       for a, i in zip(dm.axes[2:], rest)), fontsize=8)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(loc="upper right", fontsize=7)
+        cb = fig.colorbar(pc, ax=list(axs[0]), label=zlabel)
         if target is not None:
-            ax.axhline(target, color="r", ls="--", lw=1, label=f"target {target:g} {unit}")
-        ax.set_xlabel(a0.name); ax.set_ylabel(f"{objective} ({unit})"); ax.grid(alpha=0.3); ax.legend()
-        ax.set_title(title, fontsize=8)
-        return fig
-    a1 = dm.axes[1]
-    panels = _panels(dm, opt)
-    fig, axs = plt.subplots(1, len(panels), figsize=(6.2 * len(panels) + 0.8, 5), squeeze=False)
-    finite = z[np.isfinite(z)]
-    vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-    x, y = np.asarray(a1.values), np.asarray(a0.values)
-    opt_idx = tuple(int(i) for i in np.unravel_index(opt["index"], dm.shape)[2:])
-    for ax, rest in zip(axs[0], panels):
-        sl = z[(slice(None), slice(None)) + rest]
-        pc = ax.pcolormesh(x, y, sl, shading="nearest", cmap="viridis", vmin=vmin, vmax=vmax)
-        ok = np.isfinite(sl)
-        if min(sl.shape) >= 2 and ok.all() and np.ptp(sl) > 0:
-            cs = ax.contour(x, y, sl, levels=8, colors="w", linewidths=0.8)
-            ax.clabel(cs, fontsize=7, fmt="%.3g")
-            if target is not None and sl.min() <= target <= sl.max():
-                ct = ax.contour(x, y, sl, levels=[target], colors="r", linewidths=1.8, linestyles="--")
-                ax.clabel(ct, fontsize=8, fmt=lambda v: f"target {v:g} {unit}")
-        if rest == opt_idx:
-            ax.plot(opt["point"][a1.name], opt["point"][a0.name], "r*", ms=16, mec="k", label="optimum")
-        bx, by = base.get(a1.name), base.get(a0.name)
-        on_panel = all(base.get(a.name) is not None and math.isclose(base[a.name], a.values[i], abs_tol=1e-9)
-                       for a, i in zip(dm.axes[2:], rest))
-        if bx is not None and by is not None and on_panel:
-            ax.plot(bx, by, "D", color="orange", ms=9, mec="k", label="baseline pair (as given)")
-        ax.set_xlabel(a1.name); ax.set_ylabel(a0.name)
-        if len(dm.axes) > 2:
-            ax.set_title(", ".join(f"{a.name} = {a.values[i]:g}" for a, i in zip(dm.axes[2:], rest)), fontsize=8)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc="upper right", fontsize=7)
-    cb = fig.colorbar(pc, ax=list(axs[0]), label=f"{objective} ({unit})")
-    if target is not None:
-        if vmin <= target <= vmax:
-            cb.ax.axhline(target, color="r", ls="--", lw=2)
-            msg = f"red dashed: target {target:g} {unit}"
-        else:
-            msg = (f"target {target:g} {unit} not reached anywhere on the map "
-                   f"(range {vmin:.3g} … {vmax:.3g} {unit})")
-        fig.text(0.01, 0.005, msg, fontsize=8, color="r", ha="left", va="bottom")
-    fig.suptitle(title, fontsize=8)
+            if vmin <= target <= vmax:
+                cb.ax.axhline(target, color="r", ls="--", lw=2)
+                msg = f"red dashed: target {target:g} {unit}"
+            else:
+                msg = (f"target {target:g} {unit} not reached anywhere on the map "
+                       f"(range {vmin:.3g} … {vmax:.3g} {unit})")
+            fig.text(0.01, 0.005, msg, fontsize=8, color="r", ha="left", va="bottom")
+        fig.suptitle(title, fontsize=8)
     return fig
 
 
 def plot_map(dm, objective: str, opt: dict, path: Path, face_width: float, title: str,
              target: float | None = None) -> None:
-    """Write :func:`map_figure` as PNG, atomically."""
-    import matplotlib.pyplot as plt
+    """Write :func:`map_figure` as PNG, atomically (:func:`rigpipe.viz.plotstyle.save`)."""
+    from rigpipe.viz import plotstyle
 
-    fig = map_figure(dm, objective, opt, face_width, title, target)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight", format=Path(path).suffix.lstrip(".") or "png")
-    plt.close(fig)
+    with plotstyle.style():
+        plotstyle.save(map_figure(dm, objective, opt, face_width, title, target), path)
 
 
-def plot_harris(dm, objective: str, path: Path, face_width: float, title: str) -> Path | None:
+def harris_figure(dm, objective: str, face_width: float, title: str):
     """Harris-style plot (Harris, "Dynamic loads on the teeth of spur gears", Proc. IMechE 172
     (1958): transmission error against load for chosen modifications): when ``torque_Nm`` is one
-    of two axes, the objective against torque, one line per value of the other axis. Written next
-    to ``path`` as ``<stem>_harris.png``; None when the grid has no torque axis."""
+    of two axes, the objective against torque, one line per value of the other axis, in the
+    rigpipe style. None when the grid has no torque axis."""
     names = [a.name for a in dm.axes]
     if len(names) != 2 or "torque_Nm" not in names:
         return None
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
+    from rigpipe.viz import plotstyle
 
     it = names.index("torque_Nm")
     other = dm.axes[1 - it]
     z = _display(objective, dm.grid(objective).astype(float), face_width)
     z = z if it == 1 else z.T                      # rows: the other axis, columns: torque
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    for j, v in enumerate(other.values):
-        ax.plot(dm.axes[it].values, z[j], "o-", ms=3, lw=1.2, label=f"{other.name} = {v:g}")
-    unit, _ = _disp(objective)
-    ax.set_xlabel("pinion torque (N·m)"); ax.set_ylabel(f"{objective} ({unit})")
-    ax.grid(alpha=0.3); ax.legend(fontsize=7)
-    ax.set_title(title, fontsize=8)
+    other_label = plotstyle.parameter_label(other.name)
+    with plotstyle.style() as plt:
+        fig, ax = plt.subplots(figsize=(6.5, 4.5), layout="constrained")
+        for j, v in enumerate(other.values):
+            ax.plot(dm.axes[it].values, z[j], "o-", ms=3, lw=1.2, label=f"{other_label} = {v:g}")
+        ax.set_xlabel(plotstyle.parameter_label("torque_Nm")); ax.set_ylabel(objective_label(objective))
+        ax.legend(fontsize=7)
+        ax.set_title(title, fontsize=8)
+    return fig
+
+
+def plot_harris(dm, objective: str, path: Path, face_width: float, title: str) -> Path | None:
+    """:func:`harris_figure` written next to ``path`` as ``<stem>_harris.png`` (atomically); None
+    when the grid has no torque axis."""
+    from rigpipe.viz import plotstyle
+
+    fig = harris_figure(dm, objective, face_width, title)
+    if fig is None:
+        return None
     out = Path(path).with_name(Path(path).stem + "_harris.png")
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
-    plt.close(fig)
-    return out
+    with plotstyle.style():
+        return plotstyle.save(fig, out)
 
 
 def map_cmd(

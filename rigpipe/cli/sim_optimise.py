@@ -10,7 +10,7 @@ from typing import List, Optional
 import typer
 
 from rigpipe.errors import InputError
-from rigpipe.fsutil import atomic_path, atomic_write_text
+from rigpipe.fsutil import atomic_write_text
 
 HELP = """Search a card's gear pair for the best modification / geometry.
 
@@ -103,7 +103,9 @@ def optimise_cmd(
     if out is not None:
         atomic_write_text(out, text + "\n")
     if plot is not None:
-        _plot(res, plot, f"{card.name}: {method}, {res.meta['pinion_torque_Nm']:.0f} N·m\n{ltca_line(res.meta['ltca'])}")
+        face = spec.face_width if spec is not None else card.gear_pair.face_width
+        _plot(res, plot, f"{card.name}: {method}, {res.meta['pinion_torque_Nm']:.0f} N·m\n{ltca_line(res.meta['ltca'])}",
+              face)
     if as_json:
         sys.stdout.write(text + "\n")
         return
@@ -130,38 +132,68 @@ def optimise_cmd(
         con.print(f"wrote {out}")
 
 
-def _plot(res, path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def optimise_figure(res, title: str, face_width: float):
+    """The search as a matplotlib figure in the rigpipe style (:mod:`rigpipe.viz.plotstyle`): the
+    Pareto front of the first two objectives (nsga2), or the feasible grid points coloured by the
+    objective with the best one (★) (grid). Objectives are shown in the units of ``sim map``
+    (:func:`rigpipe.cli.sim_map.objective_label`: µm, N/(mm·µm), m/s², ...; stiffness per
+    ``face_width``), design variables in the unit their name carries
+    (:func:`rigpipe.viz.plotstyle.parameter_label`)."""
     import numpy as np
 
-    fig, ax = plt.subplots(figsize=(6.5, 4.8))
-    if res.method == "nsga2":
-        F = np.array([b["f"] for b in res.best])
-        ax.plot(F[:, 0], F[:, 1], "o", ms=5)
-        ax.set_xlabel(res.objectives[0]); ax.set_ylabel(res.objectives[1])
-    else:
-        rows = [r for r in res.evaluations if r["feasible"]]
-        names = list(res.evaluations[0]["x"])
-        x = np.array([r["x"][names[-1]] for r in rows])
-        y = np.array([r["x"][names[0]] for r in rows]) if len(names) > 1 else np.array([r["f"][0] for r in rows])
-        if len(names) > 1:
-            sc = ax.scatter(x, y, c=[r["f"][0] for r in rows], cmap="viridis", s=40)
-            fig.colorbar(sc, ax=ax, label=res.objectives[0])
-            ax.set_ylabel(names[0])
+    from rigpipe.cli.sim_map import _display, objective_label
+    from rigpipe.viz import plotstyle
+
+    def shown(o, v, points=None):
+        """Objective values in display units; stiffness per face width uses each point's own
+        face width when face_width_mm is a design variable."""
+        v = np.asarray(v, dtype=float)
+        if points is not None and any("face_width_mm" in p for p in points):
+            b = np.array([p.get("face_width_mm", face_width * 1e3) * 1e-3 for p in points], dtype=float)
+            return np.array([_display(o, vi, bi) for vi, bi in zip(v, b)])
+        return _display(o, v, face_width)
+
+    with plotstyle.style() as plt:
+        fig, ax = plt.subplots(figsize=(6.5, 4.8), layout="constrained")
+        if res.method == "nsga2":
+            F = np.array([b["f"] for b in res.best], dtype=float).reshape(-1, len(res.objectives))
+            xs = [b["x"] for b in res.best]
+            ax.plot(shown(res.objectives[0], F[:, 0], xs), shown(res.objectives[1], F[:, 1], xs), "o", ms=5,
+                    label="Pareto front")
+            ax.set_xlabel(objective_label(res.objectives[0])); ax.set_ylabel(objective_label(res.objectives[1]))
+            if len(F):
+                ax.legend()
         else:
-            ax.plot(x, y, "o-"); ax.set_ylabel(res.objectives[0])
-        if res.best:
-            b = res.best[0]
-            ax.plot(b["x"][names[-1]], b["x"][names[0]] if len(names) > 1 else b["f"][0], "r*", ms=16, mec="k")
-        ax.set_xlabel(names[-1])
-    ax.grid(alpha=0.3)
-    ax.set_title(title, fontsize=8)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight", format=Path(path).suffix.lstrip(".") or "png")
-    plt.close(fig)
+            o = res.objectives[0]
+            rows = [r for r in res.evaluations if r["feasible"]]
+            names = list(res.evaluations[0]["x"])
+            x = np.array([r["x"][names[-1]] for r in rows], dtype=float)
+            f = shown(o, [r["f"][0] for r in rows], [r["x"] for r in rows])
+            if len(names) > 1:
+                ax.grid(False)
+                sc = ax.scatter(x, [r["x"][names[0]] for r in rows], c=f, cmap="viridis", s=40)
+                fig.colorbar(sc, ax=ax, label=objective_label(o))
+                ax.set_ylabel(plotstyle.parameter_label(names[0]))
+            else:
+                ax.plot(x, f, "o-")
+                ax.set_ylabel(objective_label(o))
+            if res.best:
+                b = res.best[0]
+                best_y = b["x"][names[0]] if len(names) > 1 else float(shown(o, [b["f"][0]], [b["x"]])[0])
+                ax.plot(b["x"][names[-1]], best_y, "r*",
+                        ms=16, mec="k", label="best feasible point")
+                ax.legend()
+            ax.set_xlabel(plotstyle.parameter_label(names[-1]))
+        ax.set_title(title, fontsize=8)
+    return fig
+
+
+def _plot(res, path: Path, title: str, face_width: float) -> None:
+    """Write :func:`optimise_figure` as PNG, atomically (:func:`rigpipe.viz.plotstyle.save`)."""
+    from rigpipe.viz import plotstyle
+
+    with plotstyle.style():
+        plotstyle.save(optimise_figure(res, title, face_width), path)
 
 
 def register(sim_app: typer.Typer) -> None:

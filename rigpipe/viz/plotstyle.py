@@ -1,5 +1,5 @@
 """One look for every matplotlib figure rigpipe writes (``rigpipe plot``, ``sim stiffness --plot``,
-``sim run --plot``): the display unit of each quantity (SI prefix chosen per quantity, not per
+``sim run --plot``, ``sim map --plot``, ``sim optimise --plot``): the display unit of each quantity (SI prefix chosen per quantity, not per
 value range, so that two plots of TE are always comparable), unit-bearing axis labels, one
 figure style, the atomic PNG save and the min–max envelope of long traces (also the compare
 report's).
@@ -69,6 +69,33 @@ def quantity_name(name: str) -> str:
         if name.endswith(suf) and len(name) > len(suf):
             return name[: -len(suf)]
     return name
+
+
+#: unit suffix of a parameter name as typed (``sim map --vary``, ``sim optimise --vary``) -> shown
+#: unit. The prefix is the one the name carries (µm for relief amounts, mm for lengths): the
+#: axis shows the values as typed.
+PARAMETER_SUFFIXES = (("_um", "µm"), ("_mm", "mm"), ("_deg", "°"), ("_Nm", "N·m"), ("_rpm", "rpm"),
+                      ("_ratio", "–"))
+#: parameter names whose readable form is not the name without its suffix
+PARAMETER_NAMES = {"torque_Nm": "pinion torque", "profile_shift": "profile shift coefficient",
+                   "coupling_length_mm": "LTCA face coupling λ", "bias_amount_ratio": "bias amount / mean LSTE",
+                   "bias_length_ratio": "bias length / half plane-of-action extent"}
+
+
+def parameter_label(name: str) -> str:
+    """Axis label of a design parameter as typed, with its unit: ``tip_relief_um.pinion`` ->
+    ``"tip relief, pinion (µm)"``, ``torque_Nm`` -> ``"pinion torque (N·m)"``; a dimensionless
+    one (``profile_shift``) -> ``"... (–)"``."""
+    base, _, member = name.partition(".")
+    unit = "–"
+    readable = PARAMETER_NAMES.get(base)
+    for suf, u in PARAMETER_SUFFIXES:
+        if base.endswith(suf):
+            unit = u
+            readable = readable or base[: -len(suf)].replace("_", " ")
+            break
+    readable = readable or base.replace("_", " ")
+    return label(f"{readable}, {member}" if member else readable, unit)
 
 
 def label(quantity: str, unit: str) -> str:
