@@ -71,6 +71,15 @@ nav:
       - Quick-look plots: plot.md
       - Export to other tools: export.md
       - Live CAN capture: record.md
+      # Pages of this round's other helpers: uncomment each line when its page is merged. The strict
+      # build (and tests/test_docs_site.py) fails while a page in docs/ is missing from the nav.
+      # - Long recordings: long-recordings.md
+      # - Streaming store: streaming-store.md
+      # - Derive in blocks: block-derive.md
+      # - Metrics over time: accumulating-metrics.md
+      # - Large CAN logs: can-logs.md
+      # - Run-ups: run-ups.md
+      # - Campaigns: campaigns.md
   - Explanation:
       - Architecture: architecture.md
       - The measurement chain: measurement-chain.md
