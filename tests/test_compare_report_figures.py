@@ -26,5 +26,8 @@ def test_reused_figure_gives_the_same_png():
     fresh = [figure_signal(p) for p in pairs]
     fig = signal_figure()
     reused = [figure_signal(p, fig=fig) for p in pairs] + [figure_signal(pairs[0], fig=fig)]
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)   # left open, it is counted by later tests in the same worker (test_plot's window test)
     assert reused[:3] == fresh and reused[3] == fresh[0]
     assert len(set(fresh)) == 3                           # three different pictures
