@@ -76,8 +76,8 @@ nav:
       # - Long recordings: long-recordings.md
       # - Streaming store: streaming-store.md
       # - Derive in blocks: block-derive.md
-      # - Metrics over time: accumulating-metrics.md
-      # - Large CAN logs: can-logs.md
+      - Accumulating metrics: accumulating-metrics.md
+      - Large CAN logs: can-logs.md
       # - Run-ups: run-ups.md
       # - Campaigns: campaigns.md
   - Explanation:
