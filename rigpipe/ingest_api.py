@@ -6,7 +6,7 @@
 
 Steps: find the reader by suffix (:mod:`rigpipe.io.base`), load the rig
 description (``--rig`` file, else the ``rig.toml`` the recording carries),
-decode, clean and write the store (:func:`rigpipe.store.write_store`), then the
+decode, clean and write the store in one streaming pass (:func:`rigpipe.store.write_store_stream`), then the
 post-ingest stage (:func:`_post_ingest`: derive, then the Rerun `recording.rrd`).
 
 Before decoding, the output folder is checked (writable, no file in the way) and the
@@ -25,7 +25,7 @@ from rigpipe.fsutil import prepare_output, remove_created, remove_stale, target_
 from rigpipe.io.base import open_reader
 from rigpipe.rig import TIME_SOURCES, Rig, load_rig, parse_rig
 from rigpipe.store import (Store, _existing_manifest, check_declared_data, sha256_file, stale_store_message,
-                           write_store)
+                           write_store_stream)
 
 
 def default_store_path(recording: str | Path) -> Path:
@@ -133,21 +133,33 @@ def _existing_store(out_path: Path, path: Path, rig: Rig, force: bool) -> Store 
 
 def _decode_and_store(reader, path: Path, rig_obj: Rig, out_path: Path, force: bool, salvage: bool, quiet: bool,
                       progress) -> Store:
-    # hash the input on a second thread while decoding (hashlib releases the GIL)
+    """Decode and store in one streaming pass (:meth:`Reader.iter_blocks` into
+    :func:`rigpipe.store.write_store_stream`): memory bounded by the reorder window and a few
+    chunks, not the recording. The input is hashed on a second thread meanwhile (hashlib
+    releases the GIL); the declared-data check and the reader's warnings come once every
+    fragment is read, before the manifest is written."""
     with ThreadPoolExecutor(max_workers=1) as pool:
         sha_future = pool.submit(sha256_file, path)
         read_progress = None if progress is None else (lambda d, t: progress("read", d, t))
-        raw = reader.read(rig_obj, salvage=salvage, progress=read_progress)
-        sha = sha_future.result()
-    check_declared_data(raw, rig_obj, path, salvage)
-    if not quiet:
-        import sys
+        fragments = reader.iter_blocks(rig_obj, salvage=salvage, progress=read_progress)
 
-        for w in raw.warnings:
-            print(f"warning: {w}", file=sys.stderr)
-    write_progress = None if progress is None else (lambda d, t: progress("write", d, t))
-    return write_store(raw, rig_obj, out_path, path, force=force, input_sha256=sha,
-                       reader_name=type(reader).__name__, progress=write_progress)
+        def finish_read(samples: dict[str, int]):
+            raw = reader.read_info
+            check_declared_data(raw, rig_obj, path, salvage, samples=samples)
+            if not quiet:
+                import sys
+
+                for w in raw.warnings:
+                    print(f"warning: {w}", file=sys.stderr)
+            return raw
+
+        write_progress = None if progress is None else (lambda d, t: progress("write", d, t))
+        try:
+            return write_store_stream(fragments, finish_read, rig_obj, out_path, path, force=force,
+                                      input_sha256=sha_future.result, reader_name=type(reader).__name__,
+                                      progress=write_progress)
+        finally:
+            fragments.close()
 
 
 def _up_to_date(st: Store, sha: str, rig: Rig) -> bool:

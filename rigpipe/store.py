@@ -9,7 +9,8 @@ Layout of ``<stem>.rigpipe/``::
 
 Clean-up (:func:`clean_channel`), each step counted, nothing altered silently:
 
-1. stable sort by time (``out_of_order_fixed``: the number of backward time steps repaired);
+1. stable sort by time within the reorder window (``out_of_order_fixed``: the number of
+   backward time steps repaired; rig ``[recording] reorder_window_s``, default 2 s);
 2. drop exact duplicates (same time and same values); same time with different
    values is kept and counted as ``conflicting_duplicates``;
 3. counter rollover unwrapped modulo the counter's range (:func:`unwrap_counter`,
@@ -19,7 +20,10 @@ Clean-up (:func:`clean_channel`), each step counted, nothing altered silently:
 4. gaps longer than 1.5 x the nominal period, missing encoder edges, dropped blocks;
 5. NaN and saturated values flagged in a ``flags`` column (bit 0 NaN, bit 1 saturated).
 
-The store is written into a temporary folder beside the target and renamed into
+The clean-up streams (:mod:`rigpipe.store_writer`): the channels arrive as fragments
+(:func:`write_store_stream`; :func:`write_store` for a whole ReadResult) and are written
+as Parquet row groups, one writer per channel, in memory bounded by the window and the
+row-group size. The store is written into a temporary folder beside the target and renamed into
 place. Re-running on the same input and rig gives the same bytes (no wall-clock
 time is stored); ``force=True`` rebuilds.
 
@@ -52,13 +56,12 @@ from rigpipe.counters import unwrap_counter  # also importable from here (rigpip
 from rigpipe.errors import InputError, did_you_mean
 from rigpipe.fsutil import atomic_write_text  # noqa: F401  (re-exported: later stages write into a store)
 from rigpipe.fsutil import output_errors, remove_stale, target_lock, temp_prefix, test_kill_point
+from rigpipe.store_writer import (FLAG_NAN, FLAG_SATURATED, GAP_FACTOR, ChannelCleaner,  # noqa: F401 (re-exported)
+                                  MemorySink, ParquetSink, _dumps, _jsonable, reorder_window_ns)
 
 FORMAT = "rigpipe-store"
 FORMAT_VERSION = 1
-FLAG_NAN = 1
-FLAG_SATURATED = 2
-GAP_FACTOR = 1.5
-_MAX_LISTED_GAPS = 20
+
 #: The stages of a store, in order, and the files each writes inside it.
 STAGES = ("store", "derive", "rrd")
 STAGE_FILES = {"store": (), "derive": ("derived.parquet", "metrics.json", "spectra.parquet"),
@@ -91,12 +94,11 @@ class CleanChannel:
     summary: dict[str, Any] = field(default_factory=dict)
 
 
-def _value_keys(cols: dict[str, np.ndarray]) -> list[str]:
-    return [k for k in cols if k != "flags"]
-
-
 def clean_channel(raw, calibration=None) -> CleanChannel:
-    """Apply the ingest clean-up to one :class:`rigpipe.io.base.RawChannel`.
+    """Apply the ingest clean-up to one whole :class:`rigpipe.io.base.RawChannel` (in memory).
+
+    The same code as the store's streaming clean-up (:class:`rigpipe.store_writer.ChannelCleaner`)
+    with the whole channel as one fragment.
 
     Parameters
     ----------
@@ -108,197 +110,58 @@ def clean_channel(raw, calibration=None) -> CleanChannel:
     -------
     CleanChannel with ``summary`` holding every count (see module docstring).
     """
-    t = np.asarray(raw.time_ns, dtype=np.int64)
-    cols = {k: np.asarray(v) for k, v in raw.columns.items()}
-    n_in = int(t.size)
-    meta = dict(raw.meta)
-    s: dict[str, Any] = {"kind": raw.kind, "unit": raw.unit, "samples_in": n_in}
-
-    # 1. stable sort by time (dt, the time steps, is computed once and reused below)
-    dt = np.diff(t) if n_in > 1 else np.empty(0, np.int64)
-    n_ooo = int(np.count_nonzero(dt < 0))
-    if n_ooo:
-        order = np.argsort(t, kind="stable")
-        t = t[order]
-        cols = {k: v[order] for k, v in cols.items()}
-        del order
-        dt = np.diff(t)
-    s["out_of_order_fixed"] = n_ooo
-
-    # 2. exact duplicates
-    n_dup = n_conflict = 0
-    if t.size > 1:
-        same_t = dt == 0
-        n_same = int(np.count_nonzero(same_t))
-        if n_same:
-            same_all = same_t.copy()
-            for v in cols.values():
-                a, b = v[1:], v[:-1]
-                eq = a == b
-                if v.dtype.kind == "f":
-                    eq |= np.isnan(a) & np.isnan(b)
-                same_all &= eq
-            n_dup = int(np.count_nonzero(same_all))
-            n_conflict = n_same - n_dup
-            if n_dup:
-                keep = np.ones(t.size, bool)
-                keep[1:] = ~same_all
-                t = t[keep]
-                cols = {k: v[keep] for k, v in cols.items()}
-                dt = np.diff(t)
-        del same_t
-    s["duplicates_removed"] = n_dup
-    s["conflicting_duplicates"] = n_conflict
-
-    # 3. counter rollover
-    rng = None
-    if calibration is not None and calibration.counter_range is not None:
-        rng = calibration.counter_range
-    rng = meta.get("counter_range", rng)
-    # edge ticks (a timer counter) only advance; a position count may turn either way
-    n_fwd = n_bwd = 0
-    if rng is not None and "tick" in cols:
-        cols["tick"], n_fwd = unwrap_counter(cols["tick"], rng, return_count=True)
-    if rng is not None and "count" in cols:
-        cols["count"], (nf, n_bwd) = unwrap_counter(cols["count"], rng, return_count=True, signed=True)
-        n_fwd += nf
-    s["rollovers_unwrapped"] = n_fwd + n_bwd
-    s["rollovers_forward"] = n_fwd
-    s["rollovers_backward"] = n_bwd
-    if rng is not None:
-        meta["counter_range"] = int(rng)
-
-    # 4. gaps, missing edges, dropped blocks
-    n = int(t.size)
-    s["samples"] = n
-    s["t_start_ns"] = int(t[0]) if n else None
-    s["t_end_ns"] = int(t[-1]) if n else None
-    span = (int(t[-1]) - int(t[0])) if n > 1 else 0
-    s["duration_s"] = span * 1e-9
-    s["measured_rate_hz"] = (n - 1) / (span * 1e-9) if span > 0 else None
-    nominal = meta.get("nominal_rate_hz")
-    s["nominal_rate_hz"] = nominal
-    gaps: list[list[float]] = []
-    n_gaps = 0
-    if n > 2:
-        # nominal period, else the median step (of <= ~100k evenly spaced steps: same answer, O(1e5))
-        period = 1e9 / nominal if nominal else float(np.median(dt[:: max(1, dt.size // 100_000)]))
-        if period > 0:
-            big = np.flatnonzero(dt > GAP_FACTOR * period)
-            n_gaps = int(big.size)
-            gaps = [[int(t[i]), int(dt[i])] for i in big[:_MAX_LISTED_GAPS]]
-    del dt
-    s["gaps"] = n_gaps
-    s["gaps_first"] = gaps  # [start_ns, length_ns]
-    if "edge_index" in cols and n > 1:
-        ei = cols["edge_index"]
-        rep = int(np.count_nonzero(ei[1:] <= ei[:-1]))
-        if rep == 0:  # strictly increasing: the missing edges are what the span does not cover
-            s["missing_edges"] = int(ei[-1] - ei[0]) - (n - 1)
-        else:
-            d = np.diff(ei)
-            s["missing_edges"] = int(np.sum(d[d > 1] - 1))
-        s["repeated_edge_index"] = rep
-    if raw.blocks is not None and len(raw.blocks) > 1:
-        b = np.unique(np.asarray(raw.blocks, dtype=np.int64))
-        db = np.diff(b)
-        s["blocks"] = int(len(raw.blocks))
-        s["dropped_blocks"] = int(np.sum(db[db > 1] - 1))
-        s["repeated_blocks"] = int(len(raw.blocks) - b.size)
-    elif raw.blocks is not None:
-        s["blocks"] = int(len(raw.blocks))
-        s["dropped_blocks"] = 0
-        s["repeated_blocks"] = 0
-
-    # 5. NaN / saturation flags (float value columns)
-    fcols = [k for k in _value_keys(cols) if cols[k].dtype.kind == "f"]
-    if fcols:
-        flags = np.zeros(n, np.uint8)
-        sat = calibration.saturation if calibration is not None else None
-        sat = meta.get("saturation", sat)
-        for k in fcols:
-            v = cols[k]
-            flags[np.isnan(v)] |= FLAG_NAN
-            if sat is not None:
-                lo, hi = float(sat[0]), float(sat[1])
-                flags[(v <= lo) | (v >= hi)] |= FLAG_SATURATED
-        s["nan_flagged"] = int(np.count_nonzero(flags & FLAG_NAN))
-        s["saturated_flagged"] = int(np.count_nonzero(flags & FLAG_SATURATED))
-        if sat is not None:
-            meta["saturation"] = [float(sat[0]), float(sat[1])]
-        cols["flags"] = flags
-    else:
-        s["nan_flagged"] = 0
-        s["saturated_flagged"] = 0
-    return CleanChannel(raw.name, raw.kind, raw.unit, t, cols, meta, s)
+    sink = MemorySink()
+    c = ChannelCleaner(raw, calibration, sink, None)
+    c.add(raw)
+    s = c.finish()
+    t, cols = sink.arrays()
+    return CleanChannel(raw.name, raw.kind, raw.unit, t, cols, c.meta, s)
 
 
 # --------------------------------------------------------------------------- writing
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, Path):
-        return str(x)
-    return x
-
-
-def _dumps(obj) -> str:
-    return json.dumps(_jsonable(obj), indent=2, sort_keys=True, allow_nan=False, default=str) + "\n"
-
-
-def _write_parquet(ch: CleanChannel, path: Path, calibration) -> None:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    arrays = [pa.array(ch.time_ns)] + [pa.array(v) for v in ch.columns.values()]
-    names = ["time_ns"] + list(ch.columns)
-    md = {"name": ch.name, "kind": ch.kind, "unit": ch.unit, "meta": ch.meta,
-          "calibration": None if calibration is None else calibration.as_dict()}
-    schema = pa.schema([pa.field(n, a.type) for n, a in zip(names, arrays)],
-                       metadata={b"rigpipe": _dumps(md).encode(), b"unit": ch.unit.encode()})
-    table = pa.Table.from_arrays(arrays, schema=schema)
-    # integer columns (times, ticks, indices) are near-monotonic: delta encoding is both the
-    # fastest and the smallest; dictionary encoding of millions of distinct values is wasted work
-    enc = {n: "DELTA_BINARY_PACKED" for n, a in zip(names, arrays) if pa.types.is_integer(a.type)
-           and a.type.bit_width >= 32}
-    # delta-packed columns gain little from snappy on top: left uncompressed (faster to write and read)
-    comp = {n: ("none" if n in enc else "snappy") for n in names}
-    pq.write_table(table, path, use_dictionary=False, column_encoding=enc or None, compression=comp,
-                   write_statistics=["time_ns"])
-
-
 def write_store(raw, rig, out: str | Path, input_path: str | Path, force: bool = False,
                 input_sha256: str | None = None, reader_name: str = "", progress=None) -> "Store":
+    """The store of a whole :class:`~rigpipe.io.base.ReadResult` (each channel one fragment of
+    :func:`write_store_stream`)."""
+    needed = sum(int(np.asarray(a).nbytes) for rc in raw.channels for a in (rc.time_ns, *rc.columns.values()))
+    return write_store_stream(iter(raw.channels), lambda samples: raw, rig, out, input_path, force=force,
+                              input_sha256=input_sha256, reader_name=reader_name, progress=progress,
+                              needed_bytes=needed)
+
+
+def write_store_stream(fragments, finish_read, rig, out: str | Path, input_path: str | Path, *, force: bool = False,
+                       input_sha256=None, reader_name: str = "", progress=None,
+                       needed_bytes: int | None = None) -> "Store":
     """The store stage under the target's lock (see :func:`_write_store`), after removing the
     stale temporaries of earlier runs; an OSError of the environment (full disk, read-only)
-    is one-line InputError naming the path and the space needed."""
+    is one-line InputError naming the path and the space needed (default: the input's size)."""
     out = Path(out)
     with target_lock(out):
         remove_stale(out.parent if str(out.parent) else ".", out.name)
-        needed = sum(int(np.asarray(a).nbytes) for rc in raw.channels
-                     for a in (rc.time_ns, *rc.columns.values()))
-        with output_errors(out, needed):
-            return _write_store(raw, rig, out, input_path, force, input_sha256, reader_name, progress)
+        if needed_bytes is None:
+            needed_bytes = Path(input_path).stat().st_size
+        with output_errors(out, needed_bytes):
+            return _write_store(fragments, finish_read, rig, out, input_path, force, input_sha256, reader_name,
+                                progress)
 
 
-def _write_store(raw, rig, out: str | Path, input_path: str | Path, force: bool = False,
-                 input_sha256: str | None = None, reader_name: str = "", progress=None) -> "Store":
-    """Clean the channels of ``raw`` and write the store folder ``out`` atomically.
+def _write_store(fragments, finish_read, rig, out: str | Path, input_path: str | Path, force: bool = False,
+                 input_sha256=None, reader_name: str = "", progress=None) -> "Store":
+    """Clean the channel fragments and write the store folder ``out`` atomically.
 
     Parameters
     ----------
-    raw : rigpipe.io.base.ReadResult
-    rig : rigpipe.rig.Rig
+    fragments : iterable of rigpipe.io.base.RawChannel, pieces of each channel's stream in
+        arrival order (:meth:`rigpipe.io.base.Reader.iter_blocks`; a whole channel is one piece)
+    finish_read : callable(samples) -> rigpipe.io.base.ReadResult, called once the fragments
+        are exhausted with ``{channel: samples read}``: the reader's warnings, unknown topics and
+        stats (it may raise, e.g. :func:`check_declared_data`)
+    rig : rigpipe.rig.Rig (``[recording] reorder_window_s``: the reorder window)
     out : path of the store folder (``<stem>.rigpipe``)
-    input_path : the recording (hashed unless ``input_sha256`` is given)
+    input_path : the recording (hashed unless ``input_sha256`` is given: a str, or a callable
+        returning it, called when the hash is needed, e.g. a future's ``result``)
     force : rebuild even when an up-to-date store exists
-    progress : callable(done, total), optional, called per channel
+    progress : callable(done, total), optional, called per channel completed
 
     Returns
     -------
@@ -314,11 +177,17 @@ def _write_store(raw, rig, out: str | Path, input_path: str | Path, force: bool 
 
     out = Path(out)
     input_path = Path(input_path)
-    sha = input_sha256 or sha256_file(input_path)
+
+    def sha_now() -> str:
+        if callable(input_sha256):
+            return input_sha256()
+        return input_sha256 or sha256_file(input_path)
+
     if out.exists() and not force:
         existing = _existing_manifest(out)
         if existing is None:
             raise InputError(f"{out}: exists and is not a rigpipe store; choose another --out")
+        sha = sha_now()
         if (existing.get("input", {}).get("sha256") == sha
                 and existing.get("rig", {}).get("text") == rig.text
                 and existing.get("rigpipe_version") == rigpipe.__version__):
@@ -329,43 +198,41 @@ def _write_store(raw, rig, out: str | Path, input_path: str | Path, force: bool 
 
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(out.name), dir=out.parent))
+    cleaners: dict[str, ChannelCleaner] = {}
     try:
         os.chmod(tmp, 0o777 & ~_umask())                 # the usual folder mode, not mkdtemp's 0700
         (tmp / "channels").mkdir()
-        total = len(raw.channels)
-        done = [0]
-
-        def one(rc):
-            cal = None
-            try:
-                cal = rig.sensor(rc.name).calibration
-            except InputError:
-                pass
-            ch = clean_channel(rc, cal)
-            fname = f"channels/{ch.name}.parquet"
-            _write_parquet(ch, tmp / fname, cal)
-            test_kill_point("store")
-            entry = dict(ch.summary)
-            entry["file"] = fname
-            entry["columns"] = ["time_ns"] + list(ch.columns)
-            entry["meta"] = ch.meta
-            return ch.name, entry
-
-        # channels are independent: clean and write two at a time (numpy and Arrow release the GIL)
-        from concurrent.futures import ThreadPoolExecutor
-
+        window = reorder_window_ns(rig)
+        for frag in fragments:
+            c = cleaners.get(frag.name)
+            if c is None:
+                cal = None
+                try:
+                    cal = rig.sensor(frag.name).calibration
+                except InputError:
+                    pass
+                c = ChannelCleaner(frag, cal, ParquetSink(tmp / "channels" / f"{frag.name}.parquet"), window,
+                                   str(input_path))
+                cleaners[frag.name] = c
+            c.add(frag)
+            if c.n:
+                test_kill_point("store_stream")             # rows of a channel written, the input not read
+        raw = finish_read({name: c.n_in for name, c in cleaners.items()})
         chans: dict[str, Any] = {}
-        with ThreadPoolExecutor(max_workers=min(2, max(1, total))) as pool:
-            for name, entry in pool.map(one, raw.channels):
-                chans[name] = entry
-                done[0] += 1
-                if progress is not None:
-                    progress(done[0], total)
+        for k, (name, c) in enumerate(cleaners.items()):
+            entry = dict(c.finish())
+            entry["file"] = f"channels/{name}.parquet"
+            entry["columns"] = ["time_ns"] + c.columns
+            entry["meta"] = c.meta
+            chans[name] = entry
+            test_kill_point("store")
+            if progress is not None:
+                progress(k + 1, len(cleaners))
         manifest = {
             "format": FORMAT,
             "format_version": FORMAT_VERSION,
             "rigpipe_version": rigpipe.__version__,
-            "input": {"path": str(input_path.resolve()), "sha256": sha,
+            "input": {"path": str(input_path.resolve()), "sha256": sha_now(),
                       "size_bytes": input_path.stat().st_size, "reader": reader_name},
             "rig": {"source": rig.source, "text": rig.text, "parsed": rig.as_dict()},
             "reader": {"warnings": list(raw.warnings), "unknown": dict(raw.unknown), "stats": raw.stats},
@@ -376,6 +243,8 @@ def _write_store(raw, rig, out: str | Path, input_path: str | Path, force: bool 
         (tmp / "manifest.json").write_text(_dumps(manifest))
         _replace_dir(tmp, out)
     except BaseException:
+        for c in cleaners.values():
+            c.sink.abort()
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return Store.open(out)
@@ -424,15 +293,17 @@ def stale_store_message(out: Path, existing: dict, input_path: str | Path, sha: 
     return f"{out}: holds a store of this input {why}; use --force to rebuild"
 
 
-def check_declared_data(raw, rig, path: str | Path, salvage: bool = False) -> None:
+def check_declared_data(raw, rig, path: str | Path, salvage: bool = False,
+                        samples: dict[str, int] | None = None) -> None:
     """A store must hold data for every sensor the rig declares (results that look like success
-    but are empty are refused).
+    but are empty are refused). ``samples``: ``{channel: samples read}`` counted while streaming
+    (default: the sizes of ``raw.channels``).
 
     Raises InputError naming the sensors without samples; under ``salvage`` they are a warning
     with the counts (added to ``raw.warnings``), and an InputError only when nothing at all
     was recovered.
     """
-    have = {c.name: int(np.asarray(c.time_ns).size) for c in raw.channels}
+    have = samples if samples is not None else {c.name: int(np.asarray(c.time_ns).size) for c in raw.channels}
     empty = [s.name for s in rig.sensors if have.get(s.name, 0) == 0]
     if not empty:
         return

@@ -295,12 +295,12 @@ def test_injected_enospc_in_each_stage(rec, tmp_path, monkeypatch, capsys):
     # before: exit 1 "OSError: [Errno 28]" and a store without derived outputs that a rerun never derived
     import pyarrow.parquet as pq
 
-    from rigpipe import store as store_mod
+    from rigpipe import store_writer
     from rigpipe.viz import rerun_log
 
     out = tmp_path / "run.rigpipe"
     # store stage: nothing at all survives
-    monkeypatch.setattr(store_mod, "_write_parquet", _enospc)
+    monkeypatch.setattr(store_writer.ParquetSink, "write", _enospc)
     assert main(["ingest", str(rec), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"error: {out}: no space left on device (about ") and "MB free on its file system" in err

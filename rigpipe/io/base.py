@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, ClassVar
+from typing import Any, Callable, ClassVar, Iterable, Iterator
 
 import numpy as np
 
@@ -71,9 +71,13 @@ class ReadResult:
 
 
 class Reader:
-    """Base class. Subclasses set ``suffixes`` and implement :meth:`read`."""
+    """Base class. Subclasses set ``suffixes`` and implement :meth:`read` (whole channels) and,
+    to stream, :meth:`iter_blocks` (fragments; then :meth:`read` can be :func:`assemble_channels`
+    over them)."""
 
     suffixes: ClassVar[tuple[str, ...]] = ()
+    #: After :meth:`iter_blocks` is exhausted: rig_toml, warnings, unknown, stats (``channels`` empty).
+    read_info: ReadResult | None = None
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
@@ -89,6 +93,45 @@ class Reader:
     def read(self, rig, *, salvage: bool = False, progress: Callable[[int, int], None] | None = None) -> ReadResult:
         """Decode the channels the rig description maps. Unknown streams are counted."""
         raise NotImplementedError
+
+    def iter_blocks(self, rig, *, salvage: bool = False,
+                    progress: Callable[[int, int], None] | None = None) -> Iterator[RawChannel]:
+        """The channels as RawChannel *fragments* in file order: a channel's fragments in arrival
+        order, each a contiguous piece of its stream (not necessarily sorted; ``blocks`` = the
+        fragment's block sequence numbers). Once exhausted, :attr:`read_info` holds the rest of
+        the :class:`ReadResult` (``channels=[]``). Default: the whole channels of :meth:`read`,
+        one fragment each."""
+        res = self.read(rig, salvage=salvage, progress=progress)
+        chans, res.channels = res.channels, []
+        self.read_info = res
+        chans.reverse()
+        while chans:                     # handed on one by one, so the consumer can free each
+            yield chans.pop()
+
+
+def assemble_channels(fragments: Iterable[RawChannel], order: list[str] | None = None) -> list[RawChannel]:
+    """Whole channels from fragments (concatenated in arrival order; kind and unit of the first,
+    meta of the last fragment), in ``order`` (names without fragments left out), else in the order
+    of first appearance."""
+    groups: dict[str, list[RawChannel]] = {}
+    for f in fragments:
+        groups.setdefault(f.name, []).append(f)
+    names = [n for n in (order or []) if n in groups] + [n for n in groups if n not in (order or [])]
+    out = []
+    for name in names:
+        fs = groups.pop(name)
+        f0 = fs[0]
+        if len(fs) == 1:
+            out.append(f0)
+            continue
+        blocks = None
+        if any(f.blocks is not None for f in fs):
+            blocks = np.concatenate([np.asarray(f.blocks if f.blocks is not None else [], np.int64) for f in fs])
+        out.append(RawChannel(name, f0.kind, np.concatenate([f.time_ns for f in fs]),
+                              {k: np.concatenate([f.columns[k] for f in fs]) for k in f0.columns}, f0.unit,
+                              fs[-1].meta, blocks))
+        del fs
+    return out
 
 
 _REGISTRY: dict[str, type[Reader]] = {}

@@ -1,10 +1,14 @@
 """MCAP reader: rig recordings in MCAP, decoded in batches by the decoder registry.
 
-``McapReader(path).read(rig)`` walks the file once (through mmap), checks every
+``McapReader(path).iter_blocks(rig)`` walks the file once (through mmap), checks every
 CRC (chunks, data section, attachments), decompresses chunks after checking the
 declared size, and hands each chunk's messages, per channel, to the decoder
 registered for the channel's (schema encoding, schema name)
-(:mod:`rigpipe.io.decoders`). Topics no sensor maps are counted and reported.
+(:mod:`rigpipe.io.decoders`). Every :data:`_DRAIN_BYTES` of payload the decoders are drained:
+their RawChannel fragments are handed on in file order, so memory is bounded by a few chunks,
+not the recording (decoders that cannot stream, the CAN-frame ones, hand everything on at the
+end). ``read(rig)`` assembles the fragments into whole channels. Topics no sensor maps are
+counted and reported.
 
 Damaged input gives one-line :class:`~rigpipe.errors.InputError`\\ s:
 
@@ -26,18 +30,20 @@ import struct
 import zlib
 from collections import defaultdict
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 
 from rigpipe.errors import InputError
 from rigpipe.io import mcap_records as R
-from rigpipe.io.base import ReadResult, Reader, check_input_file, register_reader
+from rigpipe.io.base import RawChannel, ReadResult, Reader, assemble_channels, check_input_file, register_reader
 from rigpipe.io.decoders import ChannelInfo, MessageBatch, find_decoder
 
 RIG_ATTACHMENT = "rig.toml"
 CAN_FRAME_SCHEMAS = ("can_msgs/msg/Frame", "rigpipe.CanFrameBlock")   # what CAN in MCAP is (rigpipe.io.can.mcap_frames)
 _FLUSH_MESSAGES = 1 << 16
+#: Payload bytes fed to the decoders between two drains (fragments handed on).
+_DRAIN_BYTES = 4 << 20
 _INT64_MAX = np.uint64(2**63 - 1)
 
 
@@ -91,10 +97,19 @@ class McapReader(Reader):
 
     # ---------------------------------------------------------------- decoding
     def read(self, rig, *, salvage: bool = False, progress: Callable[[int, int], None] | None = None) -> ReadResult:
-        path = self.path
+        frags = list(self.iter_blocks(rig, salvage=salvage, progress=progress))
+        res = self.read_info
+        res.channels = assemble_channels(frags, self._order)
+        return res
+
+    def iter_blocks(self, rig, *, salvage: bool = False,
+                    progress: Callable[[int, int], None] | None = None) -> Iterator[RawChannel]:
+        self.read_info = None
         mf = self._open()
         try:
-            return _Decode(path, mf, rig, salvage, progress).run()
+            dec = _Decode(self.path, mf, rig, salvage, progress)
+            yield from dec.run()
+            self.read_info, self._order = dec.info, dec.order
         finally:
             mf.close()
 
@@ -120,6 +135,10 @@ class _Decode:
         self.rig_toml_crc_checked = False
         self.bad_times = 0            # messages dropped (salvage) for a time >= 2**63 ns
         self.bad_time_first = ""
+        self.fed_bytes = 0            # payload bytes fed since the last drain
+        self.samples: dict[str, int] = defaultdict(int)   # sensor -> samples handed on
+        self.order: list[str] = []    # the sensors' channels in decoder order (as ``finish`` lists them)
+        self.info: ReadResult | None = None
 
     # -------------------------------------------------------------- records
     def on_schema(self, s: R.Schema) -> None:
@@ -177,6 +196,7 @@ class _Decode:
             else:
                 idx = self._check_times(c, idx, lt, pt, bad_time)
                 if isinstance(idx, slice) or idx.size:
+                    self.fed_bytes += int(lens[idx].sum())
                     dec.feed(MessageBatch(buf, offs[idx], lens[idx], lt[idx].astype(np.int64),
                                           pt[idx].astype(np.int64), sq[idx], self.msg_index[c]))
             self.msg_index[c] += cnt
@@ -207,7 +227,18 @@ class _Decode:
             self.progress(done, self.mf.size)
 
     # -------------------------------------------------------------- main loop
-    def run(self) -> ReadResult:
+    def _drain(self, force: bool = False) -> Iterator[RawChannel]:
+        """The decoders' fragments, once :data:`_DRAIN_BYTES` were fed since the last drain."""
+        if not force and self.fed_bytes < _DRAIN_BYTES:
+            return
+        self.fed_bytes = 0
+        for dec in self.decoders.values():
+            for rc in dec.drain():
+                self.samples[rc.name] += int(rc.time_ns.size)
+                yield rc
+
+    def run(self) -> Iterator[RawChannel]:
+        """Walk the file, yielding fragments; ``self.info`` is the ReadResult (channels empty) at the end."""
         mf, path = self.mf, self.path
         buf = mf.buf
         top = R.MessageRefs()
@@ -232,12 +263,15 @@ class _Decode:
                         self.feed(buf, top)
                         top = R.MessageRefs()
                         self._progress(b)
+                        yield from self._drain()
                     continue
                 if len(top):
                     self.feed(buf, top)
                     top = R.MessageRefs()
+                    yield from self._drain()
                 if op == R.OP_CHUNK:
                     self._chunk(a, b)
+                    yield from self._drain()
                 elif op == R.OP_SCHEMA:
                     self.on_schema(R.parse_schema(buf, a, b, 0))
                 elif op == R.OP_CHANNEL:
@@ -271,7 +305,17 @@ class _Decode:
             if crc != data_end_crc:
                 self._damaged(f"data section CRC mismatch (stored {data_end_crc:#010x}, computed {crc:#010x})")
         self._progress(mf.size)
-        return self._result(truncated)
+        yield from self._drain(force=True)
+        for dec in self.decoders.values():
+            for rc in dec.finish():
+                if rc.name not in self.order:
+                    self.order.append(rc.name)
+                self.samples[rc.name] += int(rc.time_ns.size)
+                if rc.time_ns.size:
+                    yield rc
+            self.warnings.extend(dec.warnings)
+        self.order += [n for n in self.samples if n not in self.order]
+        self.info = self._result(truncated)
 
     def _damaged(self, what: str) -> None:
         if not self.salvage:
@@ -313,10 +357,7 @@ class _Decode:
             self.warnings.append(f"salvage: {counts}")
 
     def _result(self, truncated) -> ReadResult:
-        channels = []
-        for cid, dec in self.decoders.items():
-            channels.extend(dec.finish())
-            self.warnings.extend(dec.warnings)
+        """The checks once every fragment is out, and the ReadResult without channels."""
         topics_in_file = {c.topic for c in self.channels.values()}
         if self.n_messages == 0 and not self.chunks_skipped:
             raise InputError(f"{self.path}: empty recording (no messages)")
@@ -332,12 +373,12 @@ class _Decode:
             if not self.salvage or truncated is None:
                 raise InputError(f"{self.path}: {msg}")
             self.warnings.append(msg)
-        empty = [rc.name for rc in channels if rc.time_ns.size == 0]
+        empty = [n for n in self.order if self.samples[n] == 0]
         if empty:
             if not self.salvage:
                 raise InputError(f"{self.path}: no messages for sensor(s) {', '.join(empty)}")
             self.warnings.append(f"no messages recovered for sensor(s) {', '.join(empty)}; left out of the store")
-        channels = [rc for rc in channels if rc.time_ns.size]
+        channels = [n for n in self.order if self.samples[n]]
         if self.bad_times:
             self.warnings.append(f"{self.bad_times} messages dropped for a time past 2**63-1 ns (first: "
                                  f"{self.bad_time_first}) (salvage)")
@@ -355,7 +396,7 @@ class _Decode:
             "chunks_skipped": self.chunks_skipped,
             "messages_decoded": {self.channels[c].topic: int(self.msg_index[c]) for c in self.decoders},
         }
-        return ReadResult(channels=channels, rig_toml=None, warnings=self.warnings, unknown=unknown, stats=stats)
+        return ReadResult(channels=[], rig_toml=None, warnings=self.warnings, unknown=unknown, stats=stats)
 
 
 # --------------------------------------------------------------------------- info

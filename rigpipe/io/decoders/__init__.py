@@ -19,7 +19,12 @@ Writing one (e.g. for CAN frames carried in MCAP)::
     # make sure the module is imported: add it to DECODER_MODULES below
 
 The MCAP reader calls ``cls(channel, sensors, rig, source)`` once per channel whose
-topic a sensor maps, then ``feed`` for every batch, then ``finish``. Raise
+topic a sensor maps, then ``feed`` for every batch, then ``finish``. Streaming
+(:meth:`rigpipe.io.base.Reader.iter_blocks`): between batches it calls ``drain``, which
+returns the RawChannel *fragments* decoded since the last call and forgets them (memory
+bounded by what one drain holds); ``finish`` then returns the rest (a channel per sensor,
+possibly empty). The default ``drain`` returns nothing: such a decoder accumulates and
+hands everything on in ``finish`` (the CAN-frame decoders do). Raise
 :class:`rigpipe.errors.InputError` (one line, naming ``self.source`` and the topic)
 for malformed payloads. ``sensors`` may be empty for decoders registered with
 ``wants_all=True`` (decoders that map sensors by something other than the topic,
@@ -129,6 +134,10 @@ class Decoder:
 
     def finish(self) -> list:
         raise NotImplementedError
+
+    def drain(self) -> list:
+        """The fragments decoded since the last drain (see the module docstring); default none."""
+        return []
 
 
 _REGISTRY: dict[tuple[str, str], type[Decoder]] = {}

@@ -159,6 +159,7 @@ class BlockMessages:
 class _BlockDecoder(BlockMessages, Decoder):
     """Blocks of one channel: per block its payload array, start time, sample count and sequence number."""
 
+    per_block: tuple[str, ...] = ("parts", "t0", "n", "seq")   # lists with one entry per block
     required: tuple[str, ...] = ()       # fields a JSON block must have
     rate_key = ""                        # the block's rate field (> 0)
     dtypes: tuple[str, ...] = ()         # packed array dtypes allowed
@@ -173,6 +174,19 @@ class _BlockDecoder(BlockMessages, Decoder):
         self.t0: list[int] = []
         self.n: list[int] = []
         self.seq: list[int] = []
+        self.block0 = 0                  # blocks handed on by earlier drains (for error messages)
+
+    def finish(self) -> list[RawChannel]:
+        return self._build(final=True)
+
+    def drain(self) -> list[RawChannel]:
+        return [rc for rc in self._build(final=False) if rc.time_ns.size]
+
+    def _forget(self) -> None:
+        """Drop the blocks handed on (the per-block lists of the subclass too)."""
+        self.block0 += len(self.n)
+        for k in self.per_block:
+            getattr(self, k).clear()
 
     def _open(self, batch, i: int) -> tuple[dict, str, str, float]:
         """Message ``i`` parsed and checked: (fields, where, dtype, rate)."""
@@ -205,7 +219,7 @@ class _BlockDecoder(BlockMessages, Decoder):
         bad = ~(np.abs(end) < 2.0**63 - 2**11)       # float64 resolution at 2**63 is 2**11 ns
         if bad.any():
             b = int(np.flatnonzero(bad)[0])
-            raise self.error(f"block {b} (t0_ns {self.t0[b]}): its sample times run past the int64 ns range "
+            raise self.error(f"block {self.block0 + b} (t0_ns {self.t0[b]}): its sample times run past the int64 ns range "
                              f"(ends near {end[b]:.4g} ns)")
 
 
@@ -218,9 +232,12 @@ class SampledBlockDecoder(_BlockDecoder):
     dtypes = blocks.SAMPLED_DTYPES
     default_dtype = "<f8"
 
+    per_block = _BlockDecoder.per_block + ("rate",)
+
     def __init__(self, channel, sensors, rig, source):
         super().__init__(channel, sensors, rig, source)
         self.rate: list[float] = []
+        self.rates: set[float] = set()     # every rate seen (over all drains)
         self.unit = None
         self.axes: tuple[str, ...] | None = None
 
@@ -246,9 +263,14 @@ class SampledBlockDecoder(_BlockDecoder):
                 raise self.error(f"{where}: {v.size} values do not fill {w} axes")
             self._keep(batch, i, d, v.reshape(-1, w))
             self.rate.append(rate)
+            self.rates.add(rate)
+            if self.rate0 is None:
+                self.rate0 = rate
         self.count += len(batch)
 
-    def finish(self) -> list[RawChannel]:
+    rate0 = None
+
+    def _build(self, final: bool) -> list[RawChannel]:
         axes = self.axes or ()
         if self.parts:
             self._check_end_times(np.asarray(self.n, np.float64) - 1, 1e9 / np.asarray(self.rate))
@@ -257,10 +279,11 @@ class SampledBlockDecoder(_BlockDecoder):
         else:
             vals = np.empty((0, max(1, len(axes))))
             t = np.empty(0, np.int64)
-        self.parts = []
-        rates = set(self.rate)
-        nominal = self.rate[0] if len(rates) == 1 else None
-        if len(rates) > 1:
+        seq = np.asarray(self.seq, np.int64)
+        self._forget()
+        rates = self.rates
+        nominal = self.rate0 if len(rates) == 1 else None
+        if len(rates) > 1 and final:
             self.warnings.append(f"{self.source}: topic {self.channel.topic}: sample rate changes between blocks "
                                  f"({sorted(rates)[:4]} Hz); gaps use the median period")
         out = []
@@ -278,8 +301,7 @@ class SampledBlockDecoder(_BlockDecoder):
                 cols = {"value": vals[:, 0]}
             meta = {"topic": self.channel.topic, "encoding": self.channel.message_encoding,
                     "schema": self.full_name, "nominal_rate_hz": nominal, "clock": "device"}
-            out.append(RawChannel(s.name, s.kind, t, cols, self.unit or (s.calibration.unit or ""), meta,
-                                  np.asarray(self.seq, np.int64)))
+            out.append(RawChannel(s.name, s.kind, t, cols, self.unit or (s.calibration.unit or ""), meta, seq))
         return out
 
 
@@ -293,10 +315,13 @@ class EncoderEdgeBlockDecoder(_BlockDecoder):
     default_dtype = "<u4"
     dtype_label = "tick dtype"
 
+    per_block = _BlockDecoder.per_block + ("first", "rng")
+
     def __init__(self, channel, sensors, rig, source):
         super().__init__(channel, sensors, rig, source)
         self.first: list[int] = []
         self.rng: list[int] = []
+        self.ranges: set[int] = set()      # every counter range seen (over all drains)
         self.clock: float | None = None
 
     def _range(self, d: dict, dtype: str, where: str = "") -> int:
@@ -328,12 +353,12 @@ class EncoderEdgeBlockDecoder(_BlockDecoder):
             self._keep(batch, i, d, tk)  # a view of the payload; widened to int64 once, in finish
             self.first.append(self._int(d, "first_edge_index", where, 0, 0, _INT64_MAX - int(tk.size)))
             self.rng.append(rng)
+            self.ranges.add(rng)
         self.count += len(batch)
 
-    def finish(self) -> list[RawChannel]:
+    def _build(self, final: bool) -> list[RawChannel]:
         if self.parts:
             ticks = np.concatenate(self.parts, dtype=np.int64, casting="safe")
-            self.parts = []
             edge_index = np.empty(ticks.size, np.int64)
             t = np.empty(ticks.size, np.int64)
             ns_per_tick = 1e9 / self.clock
@@ -364,11 +389,13 @@ class EncoderEdgeBlockDecoder(_BlockDecoder):
                 pos += n
         else:
             ticks = edge_index = t = np.empty(0, np.int64)
-        ranges = set(self.rng)
+        seq = np.asarray(self.seq, np.int64)
+        self._forget()
+        ranges = self.ranges
         out = []
         for s in self.sensors:
             cal = s.calibration
-            if cal.counter_clock_hz and self.clock and cal.counter_clock_hz != self.clock:
+            if final and cal.counter_clock_hz and self.clock and cal.counter_clock_hz != self.clock:
                 self.warnings.append(f"{self.source}: sensor {s.name}: blocks say counter_clock_hz={self.clock:g}, "
                                      f"the rig says {cal.counter_clock_hz:g}; using the recording's")
             meta = {"topic": self.channel.topic, "encoding": self.channel.message_encoding,
@@ -380,7 +407,7 @@ class EncoderEdgeBlockDecoder(_BlockDecoder):
             elif ranges:
                 raise self.error(f"sensor {s.name}: counter_range differs between blocks ({sorted(ranges)[:4]})")
             out.append(RawChannel(s.name, "encoder_edges", t, {"tick": ticks, "edge_index": edge_index}, "count",
-                                  meta, np.asarray(self.seq, np.int64)))
+                                  meta, seq))
         return out
 
 

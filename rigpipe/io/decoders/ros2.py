@@ -207,6 +207,12 @@ class _CdrBatchDecoder(Decoder):
     def _check_layout(self, L, index: int) -> None:
         pass
 
+    def drain(self) -> list:
+        """The channels of the messages fed since the last drain (``finish`` on them), then forgotten."""
+        out = [rc for rc in self.finish() if rc.time_ns.size]
+        self.parts = {}
+        return out
+
     def _cat(self, key: str, width: int | None = None) -> np.ndarray:
         p = self.parts.get(key)
         if not p:
