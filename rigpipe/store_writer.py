@@ -138,9 +138,9 @@ class MemorySink:
 class ParquetSink:
     """Writes a channel file as row groups through one ``ParquetWriter`` (metadata added at close)."""
 
-    def __init__(self, path: Path, row_group_rows: int = ROW_GROUP_ROWS):
+    def __init__(self, path: Path, row_group_rows: int | None = None):
         self.path = Path(path)
-        self.rows = row_group_rows
+        self.rows = row_group_rows or ROW_GROUP_ROWS
         self.buf_t: list[np.ndarray] = []
         self.buf: dict[str, list[np.ndarray]] = {}
         self.n_buf = 0
@@ -439,7 +439,7 @@ def _gaps(times, n: int, nominal) -> tuple[int, list[list[int]]]:
         period = 1e9 / nominal
     else:
         stride = max(1, (n - 1) // _MEDIAN_STEPS)
-        sub = [d[(-pos) % stride::stride] for pos, _, d in _steps(times())]
+        sub = [d[(-pos) % stride::stride].copy() for pos, _, d in _steps(times())]
         period = float(np.median(np.concatenate(sub)))
     if not period > 0:
         return 0, []
