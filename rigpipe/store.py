@@ -46,6 +46,7 @@ import json
 import os
 import shutil
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -199,6 +200,7 @@ def _write_store(fragments, finish_read, rig, out: str | Path, input_path: str |
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(out.name), dir=out.parent))
     cleaners: dict[str, ChannelCleaner] = {}
+    writes = ThreadPoolExecutor(max_workers=1)          # row groups written while decoding goes on
     try:
         os.chmod(tmp, 0o777 & ~_umask())                 # the usual folder mode, not mkdtemp's 0700
         (tmp / "channels").mkdir()
@@ -211,23 +213,32 @@ def _write_store(fragments, finish_read, rig, out: str | Path, input_path: str |
                     cal = rig.sensor(frag.name).calibration
                 except InputError:
                     pass
-                c = ChannelCleaner(frag, cal, ParquetSink(tmp / "channels" / f"{frag.name}.parquet"), window,
-                                   str(input_path))
+                c = ChannelCleaner(frag, cal, ParquetSink(tmp / "channels" / f"{frag.name}.parquet", executor=writes),
+                                   window, str(input_path))
                 cleaners[frag.name] = c
             c.add(frag)
             if c.n:
                 test_kill_point("store_stream")             # rows of a channel written, the input not read
         raw = finish_read({name: c.n_in for name, c in cleaners.items()})
         chans: dict[str, Any] = {}
-        for k, (name, c) in enumerate(cleaners.items()):
+        done = [0]
+
+        def finish(item):
+            name, c = item
             entry = dict(c.finish())
             entry["file"] = f"channels/{name}.parquet"
             entry["columns"] = ["time_ns"] + c.columns
             entry["meta"] = c.meta
-            chans[name] = entry
             test_kill_point("store")
-            if progress is not None:
-                progress(k + 1, len(cleaners))
+            return name, entry
+
+        # the last rows and the gap scans of the channels, two at a time (numpy and Arrow release the GIL)
+        with ThreadPoolExecutor(max_workers=min(2, max(1, len(cleaners)))) as pool:
+            for name, entry in pool.map(finish, list(cleaners.items())):
+                chans[name] = entry
+                done[0] += 1
+                if progress is not None:
+                    progress(done[0], len(cleaners))
         manifest = {
             "format": FORMAT,
             "format_version": FORMAT_VERSION,
@@ -247,6 +258,8 @@ def _write_store(fragments, finish_read, rig, out: str | Path, input_path: str |
             c.sink.abort()
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    finally:
+        writes.shutdown(wait=True)
     return Store.open(out)
 
 

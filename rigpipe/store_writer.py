@@ -136,15 +136,22 @@ class MemorySink:
 
 
 class ParquetSink:
-    """Writes a channel file as row groups through one ``ParquetWriter`` (metadata added at close)."""
+    """Writes a channel file as row groups through one ``ParquetWriter`` (metadata added at close).
 
-    def __init__(self, path: Path, row_group_rows: int | None = None):
+    ``executor`` (optional, one worker): row groups are encoded and written on it while the caller
+    goes on decoding (Arrow releases the GIL); at most one row group per sink is in flight, so
+    memory stays at two row groups per channel.
+    """
+
+    def __init__(self, path: Path, row_group_rows: int | None = None, executor=None):
         self.path = Path(path)
         self.rows = row_group_rows or ROW_GROUP_ROWS
         self.buf_t: list[np.ndarray] = []
         self.buf: dict[str, list[np.ndarray]] = {}
         self.n_buf = 0
         self.writer = None
+        self.executor = executor
+        self.inflight = None
 
     def open(self, dtypes: dict[str, np.dtype]) -> None:
         import pyarrow as pa
@@ -172,15 +179,26 @@ class ParquetSink:
         if self.n_buf >= self.rows:
             self._flush()
 
-    def _flush(self) -> None:
+    def _flush(self, wait: bool = False) -> None:
         import pyarrow as pa
 
-        if not self.n_buf:
-            return
-        arrays = [np.concatenate(self.buf_t)] + [np.concatenate(v) for v in self.buf.values()]
-        self.writer.write_table(pa.Table.from_arrays([pa.array(a) for a in arrays], schema=self.schema),
-                                row_group_size=self.rows)
-        self.buf_t, self.buf, self.n_buf = [], {k: [] for k in self.buf}, 0
+        if self.n_buf:
+            arrays = [np.concatenate(self.buf_t)] + [np.concatenate(v) for v in self.buf.values()]
+            self.buf_t, self.buf, self.n_buf = [], {k: [] for k in self.buf}, 0
+            table = pa.Table.from_arrays([pa.array(a) for a in arrays], schema=self.schema)
+            del arrays
+            self._wait()
+            if self.executor is None or wait:
+                self.writer.write_table(table, row_group_size=self.rows)
+            else:
+                self.inflight = self.executor.submit(self.writer.write_table, table, row_group_size=self.rows)
+        if wait:
+            self._wait()
+
+    def _wait(self) -> None:
+        if self.inflight is not None:
+            f, self.inflight = self.inflight, None
+            f.result()
 
     def times(self) -> Iterator[np.ndarray]:
         import pyarrow.parquet as pq
@@ -190,12 +208,17 @@ class ParquetSink:
             yield pf.read_row_group(g, columns=["time_ns"]).column(0).to_numpy()
 
     def close(self, metadata: dict[bytes, bytes]) -> None:
-        self._flush()
+        self._flush(wait=True)
         self.writer.add_key_value_metadata(metadata)
         self.writer.close()
         self.writer = None
 
     def abort(self) -> None:
+        if self.inflight is not None:
+            try:
+                self._wait()
+            except Exception:   # noqa: BLE001 - the error being raised is the first one
+                pass
         if self.writer is not None:
             try:
                 self.writer.close()

@@ -61,37 +61,29 @@ def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
 EPOCH_NS = 1_700_000_000_123_456_789
 
 
-#: rig of :func:`messy_recording`: an edge encoder with a 24-bit counter (rolls over every 0.42 s at
-#: 40 MHz) and an accelerometer with saturation limits; ``{window}``: the ``[recording]`` line
-MESSY_RIG = """\
-[gear_pair]
-teeth = [47, 19]
-normal_module_mm = 6.0
-normal_pressure_angle_deg = 20.0
-helix_angle_deg = 9.91
-face_width_mm = 75.0
-
-[operating_point]
-pinion_speed_rpm = 1000.0
-gear_torque_Nm = 865.0
-{window}
+#: sensors of :func:`messy_rig`: an edge encoder with a 24-bit counter (rolls over every 0.42 s at
+#: 40 MHz) and an accelerometer with saturation limits
+MESSY_SENSORS = """\
 [[sensors]]
 name = "enc_pinion"
 kind = "encoder"
 shaft = "pinion"
 topic = "/enc"
-calibration = {{ lines_per_rev = 18000, counter_clock_hz = 40e6, counter_bits = 24 }}
+calibration = { lines_per_rev = 18000, counter_clock_hz = 40e6, counter_bits = 24 }
 
 [[sensors]]
 name = "acc_loa"
 kind = "accelerometer"
 topic = "/acc"
-calibration = {{ unit = "V", sensitivity_mV_per_g = 100.0, saturation = [-5.0, 5.0] }}
+calibration = { unit = "V", sensitivity_mV_per_g = 100.0, saturation = [-5.0, 5.0] }
 """
 
 
 def messy_rig(window_s: float | None = None) -> str:
-    return MESSY_RIG.format(window="" if window_s is None else f"\n[recording]\nreorder_window_s = {window_s}\n")
+    """The demo rig's gear pair and operating point, ``[recording] reorder_window_s`` when given, MESSY_SENSORS."""
+    head = demo_module().RIG_TOML.split("[[sensors]]")[0]
+    window = "" if window_s is None else f"[recording]\nreorder_window_s = {window_s}\n\n"
+    return head + window + MESSY_SENSORS
 
 
 def messy_recording(path: Path, seconds: float = 1.0, edge_rate: float = 173_311.0, acc_rate: float = 25_600.0,

@@ -264,6 +264,7 @@ class _Decode:
                         top = R.MessageRefs()
                         self._progress(b)
                         yield from self._drain()
+                        mf.release(b)
                     continue
                 if len(top):
                     self.feed(buf, top)
@@ -272,6 +273,7 @@ class _Decode:
                 if op == R.OP_CHUNK:
                     self._chunk(a, b)
                     yield from self._drain()
+                    mf.release(a - 9)           # the pages of what was read before this chunk
                 elif op == R.OP_SCHEMA:
                     self.on_schema(R.parse_schema(buf, a, b, 0))
                 elif op == R.OP_CHANNEL:
@@ -301,7 +303,7 @@ class _Decode:
                 raise InputError(f"{path}: {msg}; rerun with --salvage to keep them")
             self.warnings.append(f"file is {msg} (salvaged)")
         elif data_end_crc:
-            crc = zlib.crc32(memoryview(buf)[:data_end_pos])
+            crc = mf.crc32(data_end_pos)
             if crc != data_end_crc:
                 self._damaged(f"data section CRC mismatch (stored {data_end_crc:#010x}, computed {crc:#010x})")
         self._progress(mf.size)

@@ -335,6 +335,38 @@ class McapFile:
             self.buf = b""
         else:
             self.buf = mmap.mmap(self._f.fileno(), 0, access=mmap.ACCESS_READ)
+        self.released = 0   # bytes [0, released) were handed back (release)
+
+    #: bytes read between two releases of the mapped pages
+    RELEASE_BYTES = 64 << 20
+
+    def release(self, upto: int) -> None:
+        """Drop the mapped pages of bytes ``[0, upto)`` from this process's resident memory once
+        :attr:`RELEASE_BYTES` were read past the last release (``madvise(MADV_DONTNEED)`` on a
+        read-only file mapping: the pages stay in the page cache, and a later access reads them
+        again, so views into them stay valid). Without it a streamed walk's RSS grows by the
+        file's size."""
+        if not isinstance(self.buf, mmap.mmap) or not hasattr(mmap, "MADV_DONTNEED"):
+            return
+        end = (min(upto, self.size) // mmap.PAGESIZE) * mmap.PAGESIZE
+        if end - self.released < self.RELEASE_BYTES:
+            return
+        try:
+            self.buf.madvise(mmap.MADV_DONTNEED, self.released, end - self.released)
+        except (OSError, ValueError):     # an advice, not a requirement
+            return
+        self.released = end
+
+    def crc32(self, end: int) -> int:
+        """CRC-32 of bytes ``[0, end)``, piece by piece, releasing the pages read (:meth:`release`)."""
+        crc, step = 0, self.RELEASE_BYTES
+        view = memoryview(self.buf)
+        for lo in range(0, end, step):
+            crc = zlib.crc32(view[lo:min(end, lo + step)], crc)
+            self.released = min(self.released, lo)
+            self.release(min(end, lo + step))
+        del view
+        return crc
 
     def close(self) -> None:
         if isinstance(self.buf, mmap.mmap):
