@@ -191,3 +191,17 @@ def test_peak_memory_of_storing_does_not_grow_with_length(tmp_path):
         assert r.returncode == 0, r.stderr
         peaks[sec] = int(r.stdout.split()[-1])
     assert peaks[40] < 1.3 * peaks[10], peaks
+
+
+def test_streamed_store_equals_whole_record_for_ros2_cdr_topics(tmp_path, monkeypatch):
+    # JointState (position + velocity), Imu, Vector3Stamped, Float64 and an unmapped topic, lz4 chunks
+    from test_foundation_mcap import ROS_RIG, _ros_recording
+
+    rec = tmp_path / "ros.mcap"
+    _ros_recording(rec, n=3000)
+    rig = parse_rig(ROS_RIG, "rig.toml", tmp_path)
+    monkeypatch.setattr(mcap_reader, "_DRAIN_BYTES", SMALL_DRAIN)
+    assert len([f for f in McapReader(rec).iter_blocks(rig) if f.name == "imu_acc"]) > 5
+    st = _streamed(rec, rig, tmp_path / "s.rigpipe", monkeypatch)
+    assert st.manifest["reader"]["unknown"] == {"/unmapped": 3000}
+    _same_store(_whole(rec, rig, tmp_path / "w.rigpipe"), st)
