@@ -74,7 +74,7 @@ nav:
       # Pages of this round's other helpers: uncomment each line when its page is merged. The strict
       # build (and tests/test_docs_site.py) fails while a page in docs/ is missing from the nav.
       # - Long recordings: long-recordings.md
-      # - Streaming store: streaming-store.md
+      - Streaming store: streaming-store.md
       # - Derive in blocks: block-derive.md
       - Accumulating metrics: accumulating-metrics.md
       - Large CAN logs: can-logs.md
