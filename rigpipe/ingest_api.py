@@ -57,7 +57,7 @@ def resolve_rig(reader, rig: str | Path | Rig | None) -> Rig:
 def ingest(path: str | Path, rig: str | Path | Rig | None = None, out: str | Path | None = None,
            force: bool = False, salvage: bool = False, quiet: bool = True,
            progress: Callable[[str, int, int], None] | None = None, time_source: str | None = None,
-           derive: bool = True) -> Store:
+           derive: bool = True, rrd: str | None = None, rrd_windows: list[str] | None = None) -> Store:
     """Ingest a recording into a channel store and return it.
 
     Parameters
@@ -75,6 +75,10 @@ def ingest(path: str | Path, rig: str | Path | Rig | None = None, out: str | Pat
     time_source : ``header`` | ``log`` | ``publish`` for ROS 2 messages (default: the rig's
         ``[recording] time_source``, else ``header``)
     derive : run the post-ingest stage (derive) when it is available
+    rrd, rrd_windows : what ``recording.rrd`` holds at full rate: ``rrd`` "default" | "full" (None:
+        default), ``rrd_windows`` ``"START:END"`` strings, s from the recording start
+        (:func:`rigpipe.viz.rrd_plan.plan`); given for a store whose .rrd was written with other
+        ones, the .rrd is rewritten
 
     Returns
     -------
@@ -85,6 +89,9 @@ def ingest(path: str | Path, rig: str | Path | Rig | None = None, out: str | Pat
     InputError
         One line naming the file and the problem; nothing is left behind.
     """
+    from rigpipe.viz.rrd_plan import check_options
+
+    check_options(rrd, rrd_windows)             # a malformed --rrd-window fails before any work
     path = Path(path)
     reader = open_reader(path)
     rig_obj = resolve_rig(reader, rig)
@@ -105,7 +112,7 @@ def ingest(path: str | Path, rig: str | Path | Rig | None = None, out: str | Pat
             else:
                 store = _decode_and_store(reader, path, rig_obj, out_path, force, salvage, quiet, progress)
             if derive:
-                _post_ingest(store, quiet=quiet, progress=progress)
+                _post_ingest(store, quiet=quiet, progress=progress, rrd=rrd, rrd_windows=rrd_windows)
     except BaseException:
         remove_created(created)
         raise
@@ -158,11 +165,13 @@ def _up_to_date(st: Store, sha: str, rig: Rig) -> bool:
             and m.get("rigpipe_version") == rigpipe.__version__)
 
 
-def _post_ingest(store: Store, quiet: bool = True, progress: Callable[[str, int, int], None] | None = None):
+def _post_ingest(store: Store, quiet: bool = True, progress: Callable[[str, int, int], None] | None = None,
+                 rrd: str | None = None, rrd_windows: list[str] | None = None):
     """The stages ``rigpipe ingest`` runs after writing the store: derive + ``recording.rrd``,
     each only when the store has not completed it (a rerun after a kill or a full disk
     completes what is missing; a derive made by ``rigpipe derive`` with other settings is kept).
-    ``progress`` sees the stages ``derive:<step>`` and ``rerun``.
+    ``progress`` sees the stages ``derive:<step>`` and ``rerun``. ``rrd``, ``rrd_windows``: see
+    :func:`ingest` (checked against the record's length before deriving).
 
     A run-up is derived with speed-binned metrics (``unsteady="bin"``), and the number
     of harmonics is lowered to fit slow sources (``fit_to_sources``). When the
@@ -179,9 +188,12 @@ def _post_ingest(store: Store, quiet: bool = True, progress: Callable[[str, int,
     """
     import sys
 
+    from rigpipe.viz import rrd_plan
+
     res = None
     with target_lock(store.path, quiet=quiet):
         store.manifest = Store.open(store.path).manifest
+        rrd_plan.plan(store, rrd, rrd_windows)     # an --rrd-window past the record's end: before deriving
         if not store.stage_done("derive"):
             from rigpipe.derive import derive_store
 
@@ -203,12 +215,12 @@ def _post_ingest(store: Store, quiet: bool = True, progress: Callable[[str, int,
             if not quiet:
                 print(f"warning: derive skipped: {store.stage('derive').get('error')}", file=sys.stderr)
             return None
-        if not store.stage_done("rrd"):
+        if not store.stage_done("rrd") or rrd_plan.needs_rewrite(store, rrd, rrd_windows):
             from rigpipe.viz.rerun_log import write_recording
 
             if progress is not None:
                 progress("rerun", 0, 0)
-            write_recording(store.path, res)
+            write_recording(store.path, res, rrd=rrd, windows=rrd_windows)
         store.manifest = Store.open(store.path).manifest
     if not quiet and res is not None and (res.metrics.get("gaps") or {}).get("count"):
         from rigpipe.derive import gap_line

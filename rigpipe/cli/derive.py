@@ -8,6 +8,8 @@ from typing import Optional
 
 import typer
 
+from rigpipe.viz.rrd_plan import RRD_HELP, RRD_WINDOW_HELP
+
 DERIVE_HELP = """Derive TE, line-of-action acceleration, axial displacement, metrics and spectra of a store.
 
 Re-runs the measurement chain of `rigpipe ingest` with other settings and rewrites
@@ -51,13 +53,21 @@ def derive_cmd(
     spawn: bool = typer.Option(False, "--spawn", help="Open the Rerun viewer on recording.rrd."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Print nothing."),
     as_json: bool = typer.Option(False, "--json", help="Print metrics.json as one JSON object."),
+    rrd: Optional[str] = typer.Option(None, "--rrd", metavar="MODE", help=RRD_HELP),
+    rrd_window: Optional[list[str]] = typer.Option(None, "--rrd-window", metavar="START:END", help=RRD_WINDOW_HELP),
 ) -> None:
     from rigpipe.cli.console import Steps
+    from rigpipe.viz.rrd_plan import check_options, plan
 
+    check_options(rrd, rrd_window)
     if store.is_dir():                                  # writable before the chain runs (a clear error, not after)
         from rigpipe.fsutil import prepare_output
 
         prepare_output(store / "derived.parquet")
+        if rrd_window and (store / "manifest.json").exists():     # past the record's end: before deriving
+            from rigpipe.store import Store
+
+            plan(Store.open(store), rrd, rrd_window)
     settings = dict(harmonics=harmonics, cutoff_hz=cutoff_hz, rate_hz=rate_hz, method=method,
                     resolution_hz=resolution_hz, graduation_correction=False if no_graduation else None,
                     reduced=True if reduced else None)
@@ -69,7 +79,7 @@ def derive_cmd(
         res = derive_store(store, unsteady=unsteady, progress=steps.callback("deriving: ") if steps.enabled else None,
                            **settings)
         steps.step("writing recording.rrd")
-        write_recording(store, res, spawn=spawn)
+        write_recording(store, res, spawn=spawn, rrd=rrd, windows=rrd_window or None)
     if as_json:
         print(json.dumps(_finite(res.metrics), default=str, allow_nan=False))
         return

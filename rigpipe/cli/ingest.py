@@ -9,6 +9,8 @@ from typing import Optional
 
 import typer
 
+from rigpipe.viz.rrd_plan import RRD_HELP, RRD_WINDOW_HELP
+
 INGEST_HELP = """Decode a recording, clean it and write a channel store (one Parquet file per sensor).
 
 The rig description travels inside the recording (attachment rig.toml); --rig overrides it.
@@ -27,6 +29,14 @@ Examples:
   rigpipe ingest run.mcap --json | jq .channels  # machine-readable summary
 
   rigpipe ingest run.mcap --spawn                # open the Rerun viewer on <store>/recording.rrd
+
+  rigpipe ingest long.mcap --rrd-window 600:605 --rrd-window 3590:3595   # full rate there
+
+  rigpipe ingest run.mcap --rrd full             # every sample in recording.rrd (large)
+
+recording.rrd of a record longer than 12 s holds, by default, the metrics over time, a min/max
+envelope of every signal over the whole record and full-rate windows at the start, the middle
+and the end (see docs/long-recordings.md); a shorter record is kept at full rate.
 """
 
 INFO_HELP = """Show what an MCAP file holds: topics, schemas, message counts, time span, attachments
@@ -60,6 +70,10 @@ def ingest_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object (store path, channels, warnings)."),
     spawn: bool = typer.Option(False, "--spawn", help="Open the Rerun viewer on the store's recording.rrd "
                                "(written by the derive step)."),
+    rrd: Optional[str] = typer.Option(None, "--rrd", metavar="MODE",
+                                      help=RRD_HELP),
+    rrd_window: Optional[list[str]] = typer.Option(None, "--rrd-window", metavar="START:END",
+                                                   help=RRD_WINDOW_HELP),
 ) -> None:
     from rigpipe.cli.console import Steps
     from rigpipe.ingest_api import ingest
@@ -67,7 +81,7 @@ def ingest_cmd(
     with Steps(enabled=not (quiet or as_json)) as steps:
         store = ingest(recording, rig=rig, out=out, force=force, salvage=salvage, quiet=quiet or as_json,
                        progress=ingest_progress(steps, recording, derive) if steps.enabled else None,
-                       time_source=time, derive=derive)
+                       time_source=time, derive=derive, rrd=rrd, rrd_windows=rrd_window or None)
     if spawn:
         from rigpipe.errors import InputError
         from rigpipe.viz import rerun_log
