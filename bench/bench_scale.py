@@ -19,7 +19,10 @@ Parts (each measurement in its own interpreter, peak RSS from ``getrusage``):
                memory, input and ``.rrd`` size.
 
 ``python bench/bench_scale.py`` runs ``--ingest`` for 1, 4 and 16 minutes. Options:
-``--minutes 1 4`` (any list), ``--floor-only``, ``--keep DIR`` (keep the inputs and stores).
+``--minutes 1 4`` (any list), ``--floor-only``, ``--keep DIR`` (keep the inputs and stores),
+``--rigpipe DIR`` (measure another checkout: the "before" of a change), ``--max-rss-gb N``
+(a worker above N GB is killed and reported as such: a whole-array ingest of 16 minutes would
+otherwise take the shared machine down).
 """
 from __future__ import annotations
 
@@ -39,10 +42,14 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-sys.path.insert(0, str(ROOT))
+if str(ROOT) not in sys.path:
+    sys.path.append(str(ROOT))            # after PYTHONPATH: the workers import the checkout they are given
 sys.path.insert(0, str(HERE))
 
+_path = list(sys.path)
 from bench_ingest import RIG  # noqa: E402  (the seed-003 bench layout: one definition)
+
+sys.path[:] = _path                       # bench_ingest puts its checkout first; --rigpipe must win
 
 #: device clock of the recording's first sample (a realistic epoch, as rig DAQs stamp)
 ORIGIN_NS = 1_700_000_000_123_456_789
@@ -179,7 +186,7 @@ def w_ingest(path: str, out: str, seconds: str) -> dict:
     sizes = {p.name: p.stat().st_size for p in Path(out).rglob("*") if p.is_file()}
     d = st.manifest.get("derived") or {}
     return {"seconds": dt, "store_bytes": sum(sizes.values()), "rrd_bytes": sizes.get("recording.rrd", 0),
-            "derive_error": d.get("error"), "rrd": st.manifest.get("rrd")}
+            "derive_error": d.get("error"), "rrd": st.manifest.get("rrd"), "rigpipe": rigpipe.__file__}
 
 
 def w_baseline(path: str, out: str, seconds: str) -> dict:
@@ -200,15 +207,49 @@ def _worker(mode: str, path: str, out: str, seconds: str) -> None:
     print(json.dumps(r, default=str))
 
 
+#: rigpipe checkout the workers import (``--rigpipe``; default: this one)
+RIGPIPE_ROOT = [ROOT]
+#: a worker whose RSS passes this is killed (``--max-rss-gb``): the machine is shared
+MAX_RSS = [16e9]
+
+
+def _rss(pid: int) -> int:
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
 def run(mode: str, path: Path, out: Path, seconds: float = 0.0) -> dict:
+    """One worker in its own interpreter; killed (and reported) when its RSS passes :data:`MAX_RSS`."""
     env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    root = str(RIGPIPE_ROOT[0])
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, __file__, "--worker", mode, str(path), str(out), repr(seconds)],
-                       capture_output=True, text=True, cwd=ROOT, env=env)
+    with tempfile.TemporaryFile("w+") as so, tempfile.TemporaryFile("w+") as se:
+        p = subprocess.Popen([sys.executable, __file__, "--worker", mode, str(path), str(out), repr(seconds)],
+                             stdout=so, stderr=se, text=True, cwd=root, env=env)
+        killed = 0
+        while p.poll() is None:
+            r = _rss(p.pid)
+            if r > MAX_RSS[0]:
+                killed = r
+                p.kill()
+                p.wait()
+                break
+            time.sleep(0.25)
+        so.seek(0)
+        se.seek(0)
+        out_text, err_text = so.read(), se.read()
+    if killed:
+        return {"killed_rss": killed, "seconds": time.perf_counter() - t0, "maxrss_bytes": killed}
     if p.returncode:
-        raise SystemExit(f"{mode} failed:\n{p.stderr[-4000:]}")
-    r = json.loads(p.stdout.strip().splitlines()[-1])
+        raise SystemExit(f"{mode} failed:\n{err_text[-4000:]}")
+    r = json.loads(out_text.strip().splitlines()[-1])
     r["process_seconds"] = time.perf_counter() - t0
     return r
 
@@ -236,6 +277,16 @@ def bench(minutes: list[float], workdir: Path, *, floor_only: bool = False, keep
         if not floor_only:
             out = workdir / f"scale_{mins:g}min.rigpipe"
             ing = run("ingest", rec, out)
+            if "killed_rss" in ing:
+                print(f"  ingest: killed after {ing['seconds']:.0f} s at {_mb(ing['killed_rss'])} RSS "
+                      f"(--max-rss-gb {MAX_RSS[0] / 1e9:g})", flush=True)
+                row.update(ingest_killed=ing["killed_rss"])
+                rows.append(row)
+                shutil.rmtree(out, ignore_errors=True)
+                if not keep:
+                    rec.unlink(missing_ok=True)
+                continue
+            print(f"  ({ing['rigpipe']})", flush=True)
             row.update(ingest_s=ing["seconds"], ingest_rss=ing["maxrss_bytes"], store_bytes=ing["store_bytes"],
                        rrd_bytes=ing["rrd_bytes"], derive_error=ing["derive_error"], rrd=ing["rrd"])
             print(f"  ingest: {ing['seconds']:.1f} s ({ing['seconds'] / fl['seconds']:.2f}x the floor), peak RSS "
@@ -250,15 +301,30 @@ def bench(minutes: list[float], workdir: Path, *, floor_only: bool = False, keep
     print(f"\n{'minutes':>7} {'input':>9} {'floor s':>8} {'ingest s':>9} {'ratio':>6} {'peak RSS':>9} "
           f"{'rrd':>9} {'rrd/in':>6}")
     for r in rows:
-        if "ingest_s" in r:
+        if "ingest_killed" in r:
+            print(f"{r['minutes']:>7g} {_mb(r['input_bytes']):>9} {r['floor_s']:>8.1f} {'killed':>9} {'':>6} "
+                  f"{'>' + _mb(r['ingest_killed']):>9}")
+        elif "ingest_s" in r:
             print(f"{r['minutes']:>7g} {_mb(r['input_bytes']):>9} {r['floor_s']:>8.1f} {r['ingest_s']:>9.1f} "
                   f"{r['ingest_s'] / r['floor_s']:>6.2f} {_mb(r['ingest_rss']):>9} {_mb(r['rrd_bytes']):>9} "
                   f"{r['rrd_bytes'] / r['input_bytes']:>6.2f}")
         else:
             print(f"{r['minutes']:>7g} {_mb(r['input_bytes']):>9} {r['floor_s']:>8.1f}")
-    if any("ingest_s" in r for r in rows):
+    if any("ingest_s" in r or "ingest_killed" in r for r in rows):
         print("targets (issue 13): peak RSS <= 1.5 GB and flat; ingest <= 2.5x the floor; rrd <= 0.5x the input")
     return rows
+
+
+def targets_met(rows: list[dict]) -> bool:
+    """Issue 13's targets for the rows with an ingest: RSS <= 1.5 GB, <= 2.5x the floor, rrd <= 0.5x."""
+    ok = True
+    for r in rows:
+        if "ingest_killed" in r:
+            ok = False
+        elif "ingest_s" in r:
+            ok &= (r["ingest_rss"] <= 1.5e9 and r["ingest_s"] <= 2.5 * r["floor_s"]
+                   and r["rrd_bytes"] <= 0.5 * r["input_bytes"])
+    return ok
 
 
 def main(argv=None) -> int:
@@ -269,19 +335,28 @@ def main(argv=None) -> int:
     ap.add_argument("--hour", action="store_true", help="one hour: ingest + derive, time, peak memory, sizes")
     ap.add_argument("--floor-only", action="store_true", help="only generate and measure the floor")
     ap.add_argument("--keep", metavar="DIR", type=Path, default=None, help="work in DIR and keep the files")
+    ap.add_argument("--rigpipe", metavar="DIR", type=Path, default=ROOT,
+                    help="the rigpipe checkout to measure (e.g. another branch's worktree; default this one)")
+    ap.add_argument("--max-rss-gb", type=float, default=16.0,
+                    help="kill a worker whose RSS passes this (default 16; the machine is shared)")
+    ap.add_argument("--tiny", action="store_true",
+                    help="exit 0 whatever the figures (the test suite's check that the script runs)")
     ap.add_argument("--worker", nargs=4, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.worker:
         _worker(*a.worker)
         return 0
+    RIGPIPE_ROOT[0] = a.rigpipe.resolve()
+    MAX_RSS[0] = a.max_rss_gb * 1e9
+    print(f"rigpipe from {RIGPIPE_ROOT[0]}", flush=True)
     minutes = [60.0] if a.hour else (a.minutes or [1.0, 4.0, 16.0])
     if a.keep is not None:
         a.keep.mkdir(parents=True, exist_ok=True)
-        bench(minutes, a.keep, floor_only=a.floor_only, keep=True)
-        return 0
-    with tempfile.TemporaryDirectory(prefix="bench_scale_") as d:
-        bench(minutes, Path(d), floor_only=a.floor_only)
-    return 0
+        rows = bench(minutes, a.keep, floor_only=a.floor_only, keep=True)
+    else:
+        with tempfile.TemporaryDirectory(prefix="bench_scale_") as d:
+            rows = bench(minutes, Path(d), floor_only=a.floor_only)
+    return 0 if a.tiny or targets_met(rows) else 1
 
 
 if __name__ == "__main__":

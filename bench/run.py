@@ -1,7 +1,14 @@
 """Run every benchmark (bench/bench_*.py), each in its own interpreter so that
-timings and peak-memory figures are its own. Each prints its ratios."""
+timings and peak-memory figures are its own. Each prints its ratios.
+
+``python bench/run.py scale can`` runs only the scripts whose names contain one of the words.
+``BENCH_SCALE_MINUTES="1 4"`` chooses the durations of bench_scale.py (default 1 4 16: with the
+streaming store and derive, about 1 + 4 + 16 minutes of recording at ~1x the floor's speed, so
+~25-40 min on 2 cores; add 60 for the one-hour run, ~1-2 h more).
+"""
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -13,7 +20,10 @@ for script in sorted(here.glob("bench_*.py")):
     if only and not any(o in script.name for o in only):
         continue
     print(f"\n===== {script.name} =====", flush=True)
-    rc = subprocess.call([sys.executable, str(script)], cwd=here.parent)
+    extra = []
+    if script.name == "bench_scale.py" and os.environ.get("BENCH_SCALE_MINUTES"):
+        extra = ["--minutes", *os.environ["BENCH_SCALE_MINUTES"].split()]
+    rc = subprocess.call([sys.executable, str(script), *extra], cwd=here.parent)
     if rc:
         failed.append(script.name)
 if failed:

@@ -295,10 +295,11 @@ def test_metrics_over_time_from_trends_parquet(long_rec, tmp_path):
 def test_bench_scale_runs(tmp_path):
     """bench/bench_scale.py end to end on 0.6 s of the bench layout (it must not rot)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    p = subprocess.run([sys.executable, str(ROOT / "bench" / "bench_scale.py"), "--minutes", "0.01",
+    p = subprocess.run([sys.executable, str(ROOT / "bench" / "bench_scale.py"), "--minutes", "0.01", "--tiny",
                         "--keep", str(tmp_path)], capture_output=True, text=True, env=env, cwd=ROOT, timeout=600)
     assert p.returncode == 0, p.stderr[-2000:]
     assert "floor:" in p.stdout and "ingest:" in p.stdout and "x the floor" in p.stdout, p.stdout
+    assert f"({ROOT / 'rigpipe' / '__init__.py'})" in p.stdout           # the checkout it was given
     st = Store.open(tmp_path / "scale_0.01min.rigpipe")
     assert st.stage("rrd")["status"] == "done"
     assert json.loads((tmp_path / "scale_0.01min.rigpipe" / "manifest.json").read_text())["rrd"]["mode"] == "full"

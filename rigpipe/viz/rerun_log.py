@@ -235,6 +235,12 @@ class _Series:
             self.env.send(self.rec, self.path, self.origin)
 
 
+def _drain(rec) -> None:
+    """Wait until the SDK has written what was sent (its queue is unbounded: at full rate it
+    would otherwise hold gigabytes while the file sink catches up)."""
+    rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+
+
 def log_raw(rec, store, plan, origin: int) -> None:
     """Every stored channel's value columns (encoders: the edge interval in µs at each edge, from
     consecutive unwrapped ticks), read row group by row group."""
@@ -267,9 +273,10 @@ def log_raw(rec, store, plan, origin: int) -> None:
                     iv = np.diff(tick, prepend=last) / fc * 1e6
                 last = tick[-1] if tick.size else last
                 series["tick"].add(rel, iv)
-                continue
-            for i, c in enumerate(cols, start=1):
-                series[c].add(rel, batch.column(i).to_numpy(zero_copy_only=False).astype(np.float64, copy=False))
+            else:
+                for i, c in enumerate(cols, start=1):
+                    series[c].add(rel, batch.column(i).to_numpy(zero_copy_only=False).astype(np.float64, copy=False))
+            _drain(rec)
         for s in series.values():
             s.finish()
 
@@ -288,6 +295,7 @@ def log_derived(rec, store, plan, origin: int) -> set[str]:
         rel = np.round(batch.column(0).to_numpy() * 1e9).astype(np.int64)
         for i, c in enumerate(names, start=1):
             series[c].add(rel, batch.column(i).to_numpy(zero_copy_only=False).astype(np.float64, copy=False))
+        _drain(rec)
     for s in series.values():
         s.finish()
     return {_group(c) for c in names}
