@@ -9,9 +9,16 @@ Entity layout::
     accelerometers/<name>_m_s2
     axial/axial_displacement_m, axial_short_m, axial_long_m, axial_acceleration_m_s2
     scalars/<unit>/<name>             temperature / scalar sensors, calibrated (degC, Pa, ...)
+    <any signal above>/min, /max      a long record: min/max envelope per bin (time + timestamp only)
+    trends/<group>/<column>           metrics over time from trends.parquet (speed, sensors, rms, harmonics)
     spectra/<signal>                  BarChart of the amplitude spectrum (abscissa Hz, to 1.5 x cut-off)
     harmonics/<signal>                BarChart of mesh-harmonic amplitudes (abscissa: harmonic number)
-    docs/rig, docs/metrics            TextDocument (markdown)
+    docs/rig, docs/metrics, docs/rrd  TextDocument (markdown); docs/rrd: what the file holds (the plan)
+
+What is at full rate is decided first (:mod:`rigpipe.viz.rrd_plan`): every sample for a short
+record or ``--rrd full``; otherwise full-rate windows plus the envelope of the whole record.
+Every file is read from the store in batches (:data:`BATCH_ROWS`), never whole, and the SDK's
+queue is drained after each batch, so memory does not grow with the record's length.
 
 Time series are on three timelines: ``time``, the duration since the recording's start
 (``timedelta64[ns]``; the store's int64 ``time_origin_ns``, its first device time),

@@ -32,7 +32,8 @@ MODES = ("default", "full")
 RRD_HELP = ("What recording.rrd keeps: 'default' (a long record: metrics over time, min/max envelope of "
             "every signal, full rate only in windows) or 'full' (every sample; ~10x the input's size).")
 RRD_WINDOW_HELP = ("A window kept at full rate in recording.rrd, START:END in seconds from the recording "
-                   "start (e.g. 60:65); repeatable. Default: a few seconds at the start, middle and end.")
+                   "start (e.g. 60:65); repeatable. Default: up to 4 s at the start, middle and end, shorter "
+                   "where needed to keep the .rrd under 0.4x the input recording.")
 #: length (s) of each default full-rate window, at most
 DEFAULT_WINDOW_S = 4.0
 #: number of default windows (start, middle, end)
