@@ -2,9 +2,10 @@
 timings and peak-memory figures are its own. Each prints its ratios.
 
 ``python bench/run.py scale can`` runs only the scripts whose names contain one of the words.
-``BENCH_SCALE_MINUTES="1 4"`` chooses the durations of bench_scale.py (default 1 4 16: with the
-streaming store and derive, about 1 + 4 + 16 minutes of recording at ~1x the floor's speed, so
-~25-40 min on 2 cores; add 60 for the one-hour run, ~1-2 h more).
+``BENCH_SCALE_MINUTES="1 4"`` chooses the durations of bench_scale.py (default 1 4 16: 21 minutes
+of recording, each generated, read by the floor and ingested; 1 minute cost ~2-4 min on the
+shared 2-core machine with the whole-array ingest, see docs/long-recordings.md; a worker past
+16 GB RSS is killed and reported).
 """
 from __future__ import annotations
 
