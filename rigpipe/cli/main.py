@@ -69,6 +69,7 @@ COMMAND_MODULES = [
     "rigpipe.cli.record",
     "rigpipe.cli.plot",
     "rigpipe.cli.export",
+    "rigpipe.cli.campaign",
 ]
 
 
