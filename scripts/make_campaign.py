@@ -105,6 +105,63 @@ def write_known(path: str | Path, rpm: float, amplitudes_m=VARIANTS["baseline"],
     return path
 
 
+def write_ramp(path: str | Path, rpm_from: float, rpm_to: float, *, duration_s: float = 0.3,
+               amplitudes_m=VARIANTS["baseline"], torque_Nm: float = TORQUE_NM, seed: int = 0) -> Path:
+    """A kinematic run-up (or run-down): the pinion speed changes linearly from ``rpm_from`` to
+    ``rpm_to`` over the record, φ_p(t) = Ω₀ t + ½ α t², with a TE of the given mesh-order amplitudes
+    in the mesh phase z_p φ_p (so each order tracks the speed), carried by the gear:
+    φ_g = (R_bp φ_p − TE) / R_bg (seed 003 sign convention, as KnownMotion). No resonance: the
+    amplitudes do not depend on the speed."""
+    from rigpipe.io.mcap_writer import RecordingWriter
+    from rigpipe.signal.encoder import simulate_edges
+
+    m = known_motion(rpm_from, amplitudes_m)
+    rbp, rbg = m.rb
+    zp = m.teeth[0]
+    w0 = rpm_from * 2 * math.pi / 60
+    al = (rpm_to - rpm_from) * 2 * math.pi / 60 / duration_s
+
+    def phi_p(t, k=0):
+        t = np.asarray(t, dtype=np.float64)
+        return [w0 * t + 0.5 * al * t * t, w0 + al * t, np.full_like(t, al)][k]
+
+    def te(t, k=0):
+        """TE = Σ A_h sin(h z_p φ_p + φ_h) and its first two time derivatives."""
+        t = np.asarray(t, dtype=np.float64)
+        ph, w, a = phi_p(t), phi_p(t, 1), phi_p(t, 2)
+        out = np.zeros_like(t)
+        for h, (amp, p0) in enumerate(zip(amplitudes_m, m.phases), start=1):
+            arg = h * zp * ph + p0
+            if k == 0:
+                out += amp * np.sin(arg)
+            elif k == 1:
+                out += amp * h * zp * w * np.cos(arg)
+            else:
+                out += amp * (h * zp * a * np.cos(arg) - (h * zp * w) ** 2 * np.sin(arg))
+        return out
+
+    def phi_g(t, k=0):
+        return (rbp * phi_p(t, k) - te(t, k)) / rbg
+
+    rng = np.random.default_rng(seed)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with RecordingWriter(path, rig_toml(rpm_from, torque_Nm), metadata={"generator": "scripts/make_campaign.py",
+                                                                       "ramp_rpm": [rpm_from, rpm_to]}) as w:
+        for shaft, f in (("pinion", phi_p), ("gear", phi_g)):
+            tick, _ = simulate_edges(lambda t, f=f: f(t, 0), lambda t, f=f: f(t, 1), duration_s, LINES, COUNTER_HZ)
+            start = int(rng.integers(0, 1 << 30))
+            w.edge_stream(f"/rig/encoder/{shaft}", T0_NS + int(round(tick[0] * 1e9 / COUNTER_HZ)), COUNTER_HZ,
+                          tick + start, counter_range=1 << 32)
+        ts = np.arange(int(duration_s * ACC_RATE)) / ACC_RATE
+        acc = te(ts, 2) + 0.05 * rng.standard_normal(ts.size)
+        w.sampled_stream("/rig/acc/loa", T0_NS, ACC_RATE, (acc / G0 * 0.1).astype(np.float32), "V")
+        tt = np.arange(int(duration_s * TORQUE_RATE)) / TORQUE_RATE
+        w.sampled_stream("/rig/torque/pinion", T0_NS, TORQUE_RATE,
+                         (torque_Nm + 2.0 * rng.standard_normal(tt.size)).astype(np.float32), "Nm")
+    return path
+
+
 def repeat_amplitudes(variant: str, repeat: int) -> tuple[float, ...]:
     """TE amplitudes of repeat ``repeat`` (0-based) of a variant: the first order moved by
     ``REPEAT_STEP`` per repeat."""

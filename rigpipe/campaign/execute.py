@@ -129,10 +129,20 @@ def run_campaign(campaign, executor, *, force: bool = False,
     if progress:
         progress(n_skip, len(entries))
     if jobs:
+        preload()
         done_cb = None if progress is None else (lambda d, t: progress(n_skip + d, len(entries)))
         for o in executor.map(process_job, jobs, progress=done_cb):
             outcomes[o.index] = o
     return [o for o in outcomes if o is not None]
+
+
+def preload() -> None:
+    """Import what a worker needs before the local pool forks (each worker would otherwise import
+    the readers, derive and rerun itself: seconds per worker on a cold start)."""
+    import rigpipe.derive  # noqa: F401
+    import rigpipe.ingest_api  # noqa: F401
+    import rigpipe.viz.rerun_log  # noqa: F401
+    from rigpipe.campaign import table  # noqa: F401
 
 
 def exit_code(outcomes: list[Outcome]) -> int:

@@ -17,7 +17,7 @@ Columns (SI values; a derived signal ``<s>`` is one of metrics.json's ``signals`
 - ``resonances`` (JSON text of a run-up's located resonances, when metrics.json has them) and
   ``n_resonances``;
 - with ``--model``: ``model_<s>_<metric>`` (the card's value through compare's model path);
-- ``status``, ``error_class``, ``error`` (the outcome), ``derive_error`` (a store that could not
+- ``status`` (ok | failed), ``error_class``, ``error`` (the outcome), ``derive_error`` (a store that could not
   be derived), ``recording``, ``store``, ``input_sha256``, ``store_hash``, ``derive_hash``,
   ``chain_hash`` (of the processing chain), ``rigpipe_version``.
 
@@ -129,7 +129,9 @@ def campaign_rows(campaign, outcomes) -> list[dict]:
             clash = sorted(set(tags) & (set(r) - {"variant"}))
             if clash:
                 raise InputError(f"{e.source}: tag {clash[0]!r}: the name of a campaign table column; rename the tag")
-            out.append({**r, **tags, "status": o.status, "error_class": o.error_class, "error": o.error})
+            # the table holds the state of each store (ok | failed); whether this run skipped it is the outcome's
+            out.append({**r, **tags, "status": "failed" if o.status == "failed" else "ok",
+                        "error_class": o.error_class, "error": o.error})
     return out
 
 

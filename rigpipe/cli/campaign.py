@@ -117,8 +117,10 @@ def _print_summary(res) -> None:
         print_table(con, make_table(ecols, erows, right=("RMS change %", "runs", "model %"), wrap=("condition",)),
                     title=f"effect against {res.effects[0]['baseline']} (difference of means, Welch t 95 %)")
     for s, why in res.model_errors.items():
-        con.print(f"model not compared for {s}: {why}", soft_wrap=True)
-    con.print(("wrote " if res.rewritten else "up to date: ") + ", ".join(res.outputs.values()), soft_wrap=True)
+        con.print(f"model not compared for {s}: {why}", markup=False)
+    con.print("wrote:" if res.rewritten else "up to date (unchanged):", markup=False)
+    for p in res.outputs.values():
+        con.print(f"  {p}", markup=False)
 
 
 class _Bar:
