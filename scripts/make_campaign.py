@@ -176,8 +176,10 @@ def _toml_entry(rel: str, variant: str, rpm: float, torque: float, repeat: int) 
 
 
 def make_known(out: str | Path, *, repeats: int = 1, speeds=SPEEDS_RPM, duration_s: float = 0.08,
-               variants=tuple(VARIANTS)) -> Path:
-    """The ``known`` campaign in ``out`` (recordings in ``out/<variant>/``); returns its campaign.toml."""
+               variants=tuple(VARIANTS), runup: bool = False) -> Path:
+    """The ``known`` campaign in ``out`` (recordings in ``out/<variant>/``); returns its campaign.toml.
+    ``runup``: add a kinematic run-up of the baseline from the lowest to the highest speed
+    (:func:`write_ramp`, 0.3 s; the virtual rig cannot make run-ups yet)."""
     out = Path(out)
     lines = ['[campaign]\nname = "known-motion campaign: tip relief against baseline"\nbaseline = "baseline"\n']
     seed = 0
@@ -188,6 +190,10 @@ def make_known(out: str | Path, *, repeats: int = 1, speeds=SPEEDS_RPM, duration
                 write_known(out / rel, rpm, repeat_amplitudes(v, r), duration_s=duration_s, seed=seed)
                 seed += 1
                 lines.append(_toml_entry(rel, v, rpm, TORQUE_NM, r))
+    if runup:
+        write_ramp(out / "baseline" / "runup.mcap", min(speeds), max(speeds), duration_s=0.3, seed=seed)
+        lines.append(f'[[recording]]\npath = "baseline/runup.mcap"\nvariant = "baseline"\n'
+                     f"torque_Nm = {TORQUE_NM:g}\nrunup = true\n")
     toml = out / "campaign.toml"
     toml.write_text("\n".join(lines))
     return toml
@@ -234,9 +240,10 @@ def main(argv=None) -> int:
     ap.add_argument("--kind", choices=("known", "physics"), default="known")
     ap.add_argument("--repeats", type=int, default=2, help="runs per variant and speed (known kind)")
     ap.add_argument("--duration", type=float, default=None, help="s per recording (known 0.08, physics 0.3)")
+    ap.add_argument("--no-runup", action="store_true", help="known kind: leave out the kinematic run-up")
     a = ap.parse_args(argv)
     if a.kind == "known":
-        toml = make_known(a.out, repeats=a.repeats, duration_s=a.duration or 0.08)
+        toml = make_known(a.out, repeats=a.repeats, duration_s=a.duration or 0.08, runup=not a.no_runup)
     else:
         toml = make_physics(a.out, duration_s=a.duration or 0.3)
     print(f"wrote {toml} ({sum(1 for _ in toml.parent.rglob('*.mcap'))} recordings)")

@@ -153,7 +153,7 @@ def test_internal_error_in_one_recording_is_exit_1(tmp_path, monkeypatch):
     assert o1.status == "ok"
 
 
-def test_same_stem_in_two_folders_gets_two_stores(tmp_path):
+def test_same_stem_in_two_folders_gets_two_stores(tmp_path, monkeypatch):
     from rigpipe.campaign import run
 
     a = mc.write_known(tmp_path / "a" / "run.mcap", 1010.0, mc.VARIANTS["baseline"], duration_s=DUR, seed=1)
@@ -167,7 +167,8 @@ def test_same_stem_in_two_folders_gets_two_stores(tmp_path):
     assert df.loc[str(b), "te_m_h1_amp"] == pytest.approx(2.2e-6, rel=0.015)
     again = run([str(a), str(b)], workers=1, out=tmp_path / "out", report=False)   # a rerun finds them
     assert [o.status for o in again.outcomes] == ["skipped", "skipped"] and [o.store for o in again.outcomes] == stores
-    # without --out: beside each input, which never collide
+    # without --out: beside each input, which never collide (the table goes to the current folder)
+    monkeypatch.chdir(tmp_path)
     res2 = run([str(a), str(b)], workers=1, report=False)
     assert [o.store for o in res2.outcomes] == [str(a.with_suffix(".rigpipe")), str(b.with_suffix(".rigpipe"))]
 
@@ -201,7 +202,9 @@ def test_local_cluster_equals_local_run(tmp_path):
 
     recs = [mc.write_known(tmp_path / f"d{i}.mcap", rpm, seed=i, duration_s=DUR) for i, rpm in enumerate((730.0, 1290.0))]
     local = run([str(r) for r in recs], workers=2, out=tmp_path / "local", report=False)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+    # worker threads in this process (no process start-up: seconds, not tens); the tasks still go through
+    # the distributed scheduler, Client.map and as_completed like on a real cluster
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cl:
         ex = DaskExecutor(client=cl)
         try:
             dask = run([str(r) for r in recs], executor=ex, out=tmp_path / "dask", report=False)
@@ -225,7 +228,7 @@ def test_cli_80_columns_piped(camp):
         assert Path(o.input).name in p.stdout
     te = _rec(res.table)["te_m_rms"].iloc[0] * 1e6
     assert f"{te:.4g}" in p.stdout
-    assert "effect against baseline" in p.stdout
+    assert "RMS change against baseline" in p.stdout
 
 
 def test_json(camp):
@@ -270,7 +273,7 @@ def test_runup_speed_bins(tmp_path):
     from rigpipe.campaign import run
 
     rec = mc.write_ramp(tmp_path / "runup.mcap", 900.0, 1100.0, duration_s=0.15)
-    res = run([str(rec)], workers=1, report=True)
+    res = run([str(rec)], workers=1, report=True, out=tmp_path / "out")
     df = res.table
     bins = df[df["row_kind"] == "speed_bin"]
     assert len(bins) >= 5 and (df["row_kind"] == "recording").sum() == 1

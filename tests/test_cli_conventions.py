@@ -163,11 +163,12 @@ def _argv(name: str, d, tag: str) -> list[str]:
                    "-c", f"cli_conventions_{tag}", "--out", str(d / f"rec_{tag}.mcap"), "--duration", "0.3",
                    "--force"],
         "export": ["export", store, "--to", "csv", "--channels", "te_m", "--out", str(d / f"exp_{tag}")],
+        "campaign": ["campaign", rec, "--out", str(d / f"camp_{tag}"), "--workers", "1"],
     }[name]
 
 
 COMMANDS = ["info", "ingest", "derive", "compare", "models", "synth", "sim stiffness", "sim run", "sim sweep",
-            "sim modes", "sim map", "sim optimise", "can info", "record", "plot", "export"]
+            "sim modes", "sim map", "sim optimise", "can info", "record", "plot", "export", "campaign"]
 
 
 def test_commands_list_is_complete():
@@ -223,7 +224,7 @@ def _cells(table, fixed: bool):
 
 
 TABLE_COMMANDS = ["models", "info", "ingest", "derive", "sim stiffness", "sim run", "sim sweep", "sim modes",
-                  "sim map", "sim optimise", "can info", "record"]
+                  "sim map", "sim optimise", "can info", "record", "campaign"]
 MODES = ["piped", "piped-80", "terminal-80"]
 
 

@@ -38,9 +38,11 @@ def _sig3(x: float) -> float:
 
 
 def condition_frame(df, conditions: tuple[str, ...] = ()):
-    """The recording rows that were processed, with ``cond_speed_rpm``, ``cond_torque_Nm`` and a
+    """The steady recording rows that were processed, with ``cond_speed_rpm``, ``cond_torque_Nm`` and a
     readable ``condition`` label (module docstring)."""
     d = df[(df["row_kind"] == "recording") & (df["status"] != "failed")].copy()
+    if "stationary" in d.columns:        # a run-up is no steady condition: its speed bins are plotted instead
+        d = d[d["stationary"].astype("boolean").fillna(True).astype(bool)]
     if d.empty:
         d["cond_speed_rpm"] = d["cond_torque_Nm"] = d["condition"] = []
         return d
@@ -173,8 +175,9 @@ def figure_trends(d, df_all, x: str, group: str) -> str | None:
                         m = g.groupby(x)[mc].mean().dropna().sort_index()
                         ax.plot(m.index, k * m.to_numpy(), ls="--", color=f"C{vi}", label=f"{name} (model)")
             if col.endswith("_rms") and col in bins.columns and not bins.empty:
-                for _, b in bins.groupby("store"):
-                    ax.plot(b["measured_speed_rpm"], k * b[col], lw=0.7, alpha=0.6, color="0.4")
+                for j, (_, b) in enumerate(bins.groupby("store")):
+                    ax.plot(b["measured_speed_rpm"], k * b[col], lw=0.7, alpha=0.6, color="0.4",
+                            label="run-up (speed bins)" if j == 0 else None)
             ax.set_ylabel(ps.label(q, shown))
             ax.legend(loc="best")
         axes[-1, 0].set_xlabel(ps.label("pinion speed" if x == "cond_speed_rpm" else "pinion torque",

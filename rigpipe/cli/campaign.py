@@ -113,9 +113,14 @@ def _print_summary(res) -> None:
             mr = e.get("model_relative")
             erows.append([e["variant"], e["condition"], e["metric"][: -len("_rms")], f"{100 * e['relative']:+.1f}",
                           ci, f"{e['n_variant']}/{e['n_baseline']}", "-" if mr is None else f"{100 * mr:+.1f}"])
-        ecols = ("variant", "condition", "signal", "RMS change %", "95 % interval %", "runs", "model %")
-        print_table(con, make_table(ecols, erows, right=("RMS change %", "runs", "model %"), wrap=("condition",)),
-                    title=f"effect against {res.effects[0]['baseline']} (difference of means, Welch t 95 %)")
+        ecols = ["variant", "condition", "signal", "RMS %", "95% CI %", "runs", "model %"]
+        if all(e.get("model_relative") is None for e in eff):
+            ecols.pop()
+            erows = [r[:-1] for r in erows]
+        print_table(con, make_table(ecols, erows, right=("RMS %", "runs") + (("model %",) if "model %" in ecols else ()),
+                                    wrap=("condition",)),
+                    title=f"RMS change against {res.effects[0]['baseline']} (difference of means, Welch t 95 % "
+                          "interval; unknown with one run)")
     for s, why in res.model_errors.items():
         con.print(f"model not compared for {s}: {why}", markup=False)
     con.print("wrote:" if res.rewritten else "up to date (unchanged):", markup=False)
