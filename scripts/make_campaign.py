@@ -224,10 +224,12 @@ def make_physics(out: str | Path, *, speeds=SPEEDS_RPM, duration_s: float = 0.3)
             synth(card, rig, duration_s, out / rel, pinion_speed_rpm=rpm, pinion_torque_Nm=torque,
                   options=SynthOptions(seed=10 * i + j))
             lines.append(_toml_entry(rel, variant, rpm, torque, 0))
-    if "speed_profile" in inspect.signature(synth).parameters:
+    if "speed_profile" in inspect.signature(synth).parameters:   # the virtual rig's speed profiles (issue 14 §2)
+        from rigpipe.dynamics.runup_sim import SpeedProfile
+
         rel = "unmodified/runup.mcap"
         synth(card, out / "unmodified.rig.toml", 1.0, out / rel, pinion_torque_Nm=torque,
-              speed_profile={"kind": "ramp", "from_rpm": min(speeds), "to_rpm": max(speeds)})
+              speed_profile=SpeedProfile.ramp(min(speeds), max(speeds), 1.0), options=SynthOptions(seed=99))
         lines.append(f'[[recording]]\npath = "{rel}"\nvariant = "unmodified"\ntorque_Nm = {torque:g}\nrunup = true\n')
     toml = out / "campaign.toml"
     toml.write_text("\n".join(lines))

@@ -186,8 +186,10 @@ def test_kill_then_rerun_completes_the_rest(tmp_path):
     p = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert p.returncode == -9                       # SIGKILL in the middle of k1's recording.rrd
     assert len(pd.read_parquet(tmp_path / "s" / "campaign.parquet")) == 1      # still the first run's table
-    res = run([toml], workers=1, out=tmp_path / "s")
+    calls = []
+    res = run([toml], workers=1, out=tmp_path / "s", status=lambda i, rec, what: calls.append((i, what)))
     assert res.exit_code == 0 and [o.status for o in res.outcomes] == ["skipped", "ok", "ok"]
+    assert calls == [(0, "skipped"), (1, "done"), (2, "done"), (1, "ok"), (2, "ok")]   # as they happen
     df = pd.read_parquet(tmp_path / "s" / "campaign.parquet")
     assert len(df) == 3 and (df["status"] == "ok").all() and df["te_m_h1_amp"].notna().all()
     leftovers = [p.name for p in (tmp_path / "s").iterdir() if ".tmp-" in p.name]
@@ -303,3 +305,22 @@ def test_model_beside_the_measurement(tmp_path):
     assert e["relative"] == pytest.approx(-0.8 / 3.0, rel=0.05)
     assert abs(e["model_relative"]) < 0.01
     assert "(model)" in Path(res.outputs["report"]).read_text() or "model" in Path(res.outputs["report"]).read_text()
+
+
+def test_progress_on_a_terminal_names_each_recording(camp, capsys, monkeypatch):
+    """stderr a terminal (TTY_COMPATIBLE=1): the bar and one line per recording go there; stdout
+    keeps only the results."""
+    from rigpipe.cli.main import main
+
+    toml, res = camp
+    monkeypatch.setenv("TTY_COMPATIBLE", "1")
+    capsys.readouterr()
+    assert main(["campaign", str(toml), "--workers", "1"]) == 0
+    import re
+
+    cap = capsys.readouterr()
+    err = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", cap.err)
+    out = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", cap.out)
+    for o in res.outcomes:
+        assert f"up to date {Path(o.input).name}" in err
+    assert "12/12" in err and "━" not in out and "12 up to date" in out

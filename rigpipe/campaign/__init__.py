@@ -55,7 +55,8 @@ def output_folder(campaign, out: str | Path | None) -> Path:
 def run(inputs: list[str | Path], *, out: str | Path | None = None, workers: int | None = None,
         scheduler: str | None = None, executor=None, baseline: str | None = None, model: str | Path | None = None,
         use_card_pair: bool = False, force: bool = False, report: bool = True,
-        progress: Callable[[str, int, int], None] | None = None) -> CampaignResult:
+        progress: Callable[[str, int, int], None] | None = None,
+        status: Callable[[int, str, str], None] | None = None) -> CampaignResult:
     """Run a campaign: stores, table, report.
 
     Parameters
@@ -70,6 +71,8 @@ def run(inputs: list[str | Path], *, out: str | Path | None = None, workers: int
     force : rebuild every store
     report : write the HTML report
     progress : callable(phase, done, total); phases ``recordings`` and ``model``
+    status : callable(entry index, recording path, state) per recording while it runs
+        (:func:`rigpipe.campaign.execute.run_campaign`)
 
     Raises
     ------
@@ -120,7 +123,8 @@ def run(inputs: list[str | Path], *, out: str | Path | None = None, workers: int
     own = executor is None
     ex = make_executor(scheduler, workers) if own else executor
     try:
-        outcomes = runner.run_campaign(camp, ex, force=force, cached_rows=cached,
+        st_cb = None if status is None else (lambda i, what: status(i, str(camp.entries[i].input), what))
+        outcomes = runner.run_campaign(camp, ex, force=force, cached_rows=cached, status=st_cb,
                                        progress=None if progress is None else (lambda d, t: progress("recordings", d, t)))
         t_proc = time.perf_counter()
         rows = table.campaign_rows(camp, outcomes)

@@ -95,15 +95,39 @@ def process_job(job: dict) -> Outcome:
     return out
 
 
+def _stamp(store: str) -> int | None:
+    try:
+        return (Path(store) / "manifest.json").stat().st_mtime_ns
+    except OSError:
+        return None
+
+
+def _finished(job: dict) -> bool:
+    """Whether the store of a submitted job has been (re)written and completed since submission."""
+    from rigpipe.store import Store
+
+    if _stamp(job["store"]) == job["_stamp"]:
+        return False
+    try:
+        st = Store.open(job["store"])
+    except InputError:
+        return False
+    return st.stage_done("derive") and (st.stage("derive").get("status") == "failed" or st.stage_done("rrd"))
+
+
 def run_campaign(campaign, executor, *, force: bool = False,
                  progress: Callable[[int, int], None] | None = None,
-                 cached_rows: Callable[[str], list[dict] | None] | None = None) -> list[Outcome]:
+                 cached_rows: Callable[[str], list[dict] | None] | None = None,
+                 status: Callable[[int, str], None] | None = None) -> list[Outcome]:
     """Process every entry of ``campaign`` (stores assigned) on ``executor``; returns one
     :class:`Outcome` per entry, in campaign order.
 
     progress : callable(done, total) over all entries (skipped ones count at once)
     cached_rows : callable(store path) -> rows of an earlier campaign table for an up-to-date
         store, or None (then they are read from the store)
+    status : callable(entry index, "skipped" | "done" | "ok" | "failed") while the campaign runs:
+        skipped ones first, "done" when a worker's store is complete (seen from the parent on
+        each completion; a failure shows only at the end), then every outcome
     """
     from rigpipe.campaign.table import store_rows
 
@@ -122,6 +146,8 @@ def run_campaign(campaign, executor, *, force: bool = False,
             if rows is not None:
                 outcomes[i] = Outcome(i, str(e.input), str(e.store), "skipped", rows=rows,
                                       seconds=time.perf_counter() - t0)
+                if status:
+                    status(i, "skipped")
                 continue
         jobs.append({"index": i, "input": str(e.input), "store": str(e.store),
                      "rig": None if e.rig is None else str(e.rig), "force": force})
@@ -130,9 +156,22 @@ def run_campaign(campaign, executor, *, force: bool = False,
         progress(n_skip, len(entries))
     if jobs:
         preload()
-        done_cb = None if progress is None else (lambda d, t: progress(n_skip + d, len(entries)))
-        for o in executor.map(process_job, jobs, progress=done_cb):
+        stamps = {j["index"]: _stamp(j["store"]) for j in jobs}
+        pending = list(jobs)
+
+        def done_cb(d, t):
+            if status:
+                for j in list(pending):
+                    if _finished({**j, "_stamp": stamps[j["index"]]}):
+                        pending.remove(j)
+                        status(j["index"], "done")
+            if progress:
+                progress(n_skip + d, len(entries))
+
+        for o in executor.map(process_job, jobs, progress=done_cb if (progress or status) else None):
             outcomes[o.index] = o
+            if status:
+                status(o.index, o.status)
     return [o for o in outcomes if o is not None]
 
 

@@ -69,7 +69,8 @@ def campaign_cmd(
     err = err_console(quiet=False)
     with _Bar(enabled=not (quiet or as_json), console=err) as bar:
         res = run(inputs, out=out, workers=workers, scheduler=scheduler, baseline=baseline, model=model,
-                  use_card_pair=use_card_pair, force=force, report=not no_report, progress=bar.update)
+                  use_card_pair=use_card_pair, force=force, report=not no_report, progress=bar.update,
+                  status=bar.status)
     for o in res.outcomes:                      # one line per failure, always (stderr)
         if o.status == "failed":
             print(f"error: {o.input}: {o.error} ({o.error_class}, exit {o.exit_code})", file=sys.stderr)
@@ -130,7 +131,8 @@ def _print_summary(res) -> None:
 
 class _Bar:
     """One rich bar for the campaign on stderr (a terminal only; not with --quiet/--json): the
-    recordings done of the total, then the model runs."""
+    recordings done of the total, then the model runs; above it one line per recording as it is
+    found up to date, finished or failed."""
 
     def __init__(self, enabled: bool, console):
         self.enabled, self.console, self._p, self._task, self._phase = enabled, console, None, None, None
@@ -153,6 +155,15 @@ class _Bar:
             self._task = self._p.add_task(f"campaign: {phase}", total=total)
             self._phase = phase
         self._p.update(self._task, completed=done, total=total)
+
+    def status(self, index: int, recording: str, what: str) -> None:
+        """A line above the bar per recording: up to date, stored (seen from the store), ok, failed."""
+        if self._p is None or what == "ok":          # "done" already said it
+            return
+        word = {"skipped": "[dim]up to date[/]", "done": "[green]done[/]", "failed": "[red]failed[/]"}.get(what, what)
+        from rich.markup import escape
+
+        self._p.console.print(f"{word} {escape(Path(recording).name)}", soft_wrap=True)
 
     def __exit__(self, *exc):
         if self._p is not None:
