@@ -15,7 +15,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -50,7 +49,7 @@ def _rec(df):
 
 
 def test_two_variants_three_speeds_against_truth(camp):
-    toml, res = camp
+    _, res = camp
     assert res.exit_code == 0 and [o.status for o in res.outcomes] == ["ok"] * 12
     df = _rec(res.table)
     assert len(df) == 12 and set(df["variant"]) == {"baseline", "relief"}
@@ -65,6 +64,9 @@ def test_two_variants_three_speeds_against_truth(camp):
         assert len(r["input_sha256"]) == 64 and r["chain_hash"] and Path(r["store"]).is_dir()
     for p in res.outputs.values():
         assert Path(p).is_file()
+    html = Path(res.outputs["report"]).read_text()
+    assert html.count("data:image/png;base64,") == 2            # trends against speed, effects
+    assert ' src="http' not in html and "Welch" in html and "baseline" in html
     back = pd.read_parquet(res.outputs["parquet"])
     csv = pd.read_csv(res.outputs["csv"])
     assert len(back) == len(csv) == 12 and list(back.columns) == list(csv.columns)
@@ -234,7 +236,7 @@ def test_cli_80_columns_piped(camp):
 
 
 def test_json(camp):
-    toml, res = camp
+    toml, _ = camp
     p = run_cli("campaign", str(toml), "--workers", "1", "--json", "--baseline", "baseline")
     assert p.returncode == 0, p.stderr
     doc = json.loads(p.stdout)

@@ -293,8 +293,6 @@ def render_html(df, *, name: str = "", baseline: str | None = None, conditions: 
                 cells.append(c)
             parts.append("<div class='wrap'>" + _table(head, cells) + "</div>")
     parts.append("<h2>Recordings</h2>")
-    cols = [c for c in ("variant", "condition", "measured_speed_rpm", "measured_torque_Nm",
-                        "te_m_rms", "loa_acceleration_m_s2_rms", "te_m_snr_db", "status") if c in d.columns or c == "status"]
     cells = []
     for _, r in df[df["row_kind"] == "recording"].iterrows():
         dr = d[d["store"] == r["store"]]
