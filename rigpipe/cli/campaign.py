@@ -8,26 +8,28 @@ from typing import List, Optional
 
 import typer
 
-HELP = """Ingest and derive many recordings, one store each, and put them in one table.
+HELP = """Ingest and derive many recordings, one store each, and put them in
+one table.
 
-INPUTS are recordings, globs ('runs/*.mcap', quoted so the shell leaves them) and
-campaign TOML files that list recordings with their test conditions (variant,
-speed_rpm, torque_Nm and any other tag; see docs/campaigns.md and
-schemas/campaign.schema.json). Each recording goes into its own store
-(<name>.rigpipe beside it, or inside --out DIR); a store that is up to date
-(same input SHA-256, rig description, rigpipe version, derive done) is skipped,
-so a rerun after an interruption finishes the rest. A recording that fails is
-reported on one line and the others go on.
+INPUTS are recordings, globs ('runs/*.mcap', quoted so the shell leaves
+them) and campaign TOML files that list recordings with their test
+conditions (variant, speed_rpm, torque_Nm and any other tag; see
+docs/campaigns.md and schemas/campaign.schema.json). Each recording goes
+into its own store (<name>.rigpipe beside it, or inside --out DIR). A
+store that is up to date (same input SHA-256, rig description, rigpipe
+version, derive done) is skipped, so a rerun after an interruption
+finishes the rest. A recording that fails is reported on one line and
+the others go on.
 
-Writes campaign.parquet and campaign.csv (one row per recording, one per speed
-bin of a run-up: conditions, metrics, mesh-harmonic amplitudes, noise floors,
-SNR, store and hashes) and campaign.html (trends against speed and torque; with
---baseline the effect of each variant with a 95 % interval from repeated runs;
-with --model the card's values beside them) into --out, else beside the
-campaign TOML, else the current folder.
+Writes campaign.parquet and campaign.csv (a row per recording and per
+speed bin of a run-up: conditions, metrics, mesh-harmonic amplitudes,
+noise floors, SNR, store and hashes) and campaign.html (trends against
+speed and torque; with --baseline the effect of each variant with a
+95 % interval from repeated runs; with --model the card's values beside
+them) into --out, else beside the campaign TOML, else the current folder.
 
-Exit codes: 0 all recordings ok, 2 a recording (or the command line) had an
-input error, 1 a recording failed with an internal error.
+Exit codes: 0 all recordings ok, 2 a recording (or the command line) had
+an input error, 1 a recording failed with an internal error.
 
 Examples:
 
@@ -35,11 +37,11 @@ Examples:
 
   rigpipe campaign 'runs/*.mcap' --out results --workers 4
 
-  rigpipe campaign campaign.toml --model seed003_rig --baseline unmodified
+  rigpipe campaign campaign.toml --model seed003_rig -b unmodified
 
-  rigpipe campaign campaign.toml --scheduler tcp://10.0.0.5:8786   # a dask cluster
+  rigpipe campaign campaign.toml --scheduler tcp://10.0.0.5:8786
 
-  rigpipe campaign campaign.toml --json | jq '.recordings[] | select(.status=="failed")'
+  rigpipe campaign campaign.toml --json | jq '.recordings[]'
 """
 
 
