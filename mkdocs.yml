@@ -73,13 +73,13 @@ nav:
       - Live CAN capture: record.md
       # Pages of this round's other helpers: uncomment each line when its page is merged. The strict
       # build (and tests/test_docs_site.py) fails while a page in docs/ is missing from the nav.
-      # - Long recordings: long-recordings.md
+      - Long recordings: long-recordings.md
       - Streaming store: streaming-store.md
       # - Derive in blocks: block-derive.md
       - Accumulating metrics: accumulating-metrics.md
       - Large CAN logs: can-logs.md
       # - Run-ups: run-ups.md
-      # - Campaigns: campaigns.md
+      - Campaigns: campaigns.md
   - Explanation:
       - Architecture: architecture.md
       - The measurement chain: measurement-chain.md
