@@ -203,6 +203,7 @@ class DeriveResult:
     not_derived: dict[str, str] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     time_origin_ns: int = 0
+    runup: Any = None     # rigpipe.runup.RunupResult of an unsteady record (order cuts, resonances)
 
     def frame(self):
         import pandas as pd
@@ -955,6 +956,10 @@ def derive_store(store_path: str | Path, *, unsteady: str = "error", progress: C
                                      "scalars": _scalars.summarise(st),   # temperatures etc.: mean/min/max
                                      "store": str(Path(store_path))}, time_origin_ns=origin,
                       segments=segments if len(segments) > 1 else None)
+    if not res.metrics.get("stationary", True):         # run-up / run-down: order cuts, resonances
+        from rigpipe.runup import attach
+
+        attach(res, teeth=(zp, zg))
     gaps = _gap_summary(seg_t, (t0, t1), per_channel, res.metrics["segments"])
     res.metrics["gaps"] = gaps
     if gaps["count"]:
@@ -1015,8 +1020,11 @@ def write_outputs(st, res: DeriveResult) -> None:
         _atomic_parquet(tab, st.file("derived.parquet"))
         _atomic_parquet(spec, st.file("spectra.parquet"))
         atomic_write_text(st.file("metrics.json"), metrics)
+        from rigpipe.runup import write_tables
+
+        extra = write_tables(st, res, _atomic_parquet)     # runup.parquet, waterfall.parquet (or stale ones removed)
         entries.update(processing_chain=chain,
-                       derived={"files": ["derived.parquet", "metrics.json", "spectra.parquet"],
+                       derived={"files": ["derived.parquet", "metrics.json", "spectra.parquet", *extra],
                                 "time_origin_ns": int(res.time_origin_ns), "gaps": res.metrics.get("gaps"),
                                 "signals": [k for k in res.signals if k != "time_s"],
                                 "not_derived": res.not_derived, "notes": res.notes})

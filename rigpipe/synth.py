@@ -280,7 +280,7 @@ def _drop_sensors(text: str, names, source: str) -> str:
 def synth(card, rig=None, duration_s: float = 1.0, out_path: str | Path = "synth.mcap", faults=None, *,
           pinion_speed_rpm: float | None = None, pinion_torque_Nm: float | None = None,
           options: SynthOptions | None = None, truth_path: str | Path | None = None,
-          can: bool = False, progress=None) -> SynthResult:
+          can: bool = False, progress=None, speed_profile=None, executor=None) -> SynthResult:
     """Simulate ``card`` on ``rig`` and write the recording a real rig would make.
 
     Parameters
@@ -297,6 +297,13 @@ def synth(card, rig=None, duration_s: float = 1.0, out_path: str | Path = "synth
     can : also write the shaft encoders and torque as a CAN log (``<out>.blf``, CiA 406-style
         position frames at 1 kHz through rigpipe.io.can.blf_writer) with its DBC and a rig
         description ``<out>.can.rig.toml``
+    speed_profile : :class:`rigpipe.dynamics.runup_sim.SpeedProfile`, optional
+        A run-up, run-down, steps or measured speed trace instead of a constant speed: the card's
+        quasi-static response along it (:func:`rigpipe.dynamics.runup_sim.quasi_static_runup`, the
+        steady states of a speed sweep), recorded for the profile's duration (``duration_s`` is
+        ignored). The sweep's resonance peaks (the synthetic run-up's known truth) are in
+        ``meta["runup"]`` and the truth file's metadata.
+    executor : rigpipe.executor executor for the sweep's steady states (default local processes)
 
     Returns
     -------
@@ -325,7 +332,19 @@ def synth(card, rig=None, duration_s: float = 1.0, out_path: str | Path = "synth
     torque = float(pinion_torque_Nm if pinion_torque_Nm is not None else op.pinion_torque)
     if progress:
         progress("simulating")
-    sim = card.simulate(rig.gear_pair, rpm, torque, duration_s=duration_s + 2e-3)
+    runup = None
+    if speed_profile is not None:
+        from rigpipe.dynamics.runup_sim import quasi_static_runup
+
+        duration_s = speed_profile.duration_s
+        rs = quasi_static_runup(card.prepare(rig.gear_pair, torque), speed_profile, executor=executor)
+        sim = rs.sim
+        rpm = float(sim.meta["pinion_speed_rpm"])
+        runup = {"profile": speed_profile.to_dict(), "peaks": rs.peaks, "speeds_rpm": rs.speeds_rpm.tolist(),
+                 "rms": {k: v.tolist() for k, v in rs.rms.items()},
+                 "natural_frequencies_Hz": rs.natural_frequencies_Hz.tolist()}
+    else:
+        sim = card.simulate(rig.gear_pair, rpm, torque, duration_s=duration_s + 2e-3)
     t = sim.t
     zp, zg = rig.gear_pair.teeth
     counts: dict[str, int] = {}
@@ -335,6 +354,8 @@ def synth(card, rig=None, duration_s: float = 1.0, out_path: str | Path = "synth
     meta = {"generator": "rigpipe.synth", "card": card.name, "pinion_speed_rpm": rpm, "pinion_torque_Nm": torque,
             "duration_s": duration_s, "faults": json.dumps(fz), "seed": opt.seed,
             "ltca": json.dumps(sim.meta.get("ltca"))}
+    if runup is not None:
+        meta["runup"] = json.dumps(runup)
     theta0 = {}
     grad_amp = {}
     sensor_formulas: dict[str, str] = {}
@@ -444,7 +465,8 @@ def synth(card, rig=None, duration_s: float = 1.0, out_path: str | Path = "synth
         extra = _write_can(sim, rig, out_path, duration_s, torque, opt)
         counts["can_frames"] = int(extra["frames"])
     return SynthResult(out_path, truth_path, counts, fz, sim.metrics(),
-                       meta | {"sim_meta": sim.meta, "not_modelled": not_modelled, **extra})
+                       meta | {"sim_meta": sim.meta, "not_modelled": not_modelled, **extra,
+                               **({"runup": runup} if runup is not None else {})})
 
 
 def _write_can(sim, rig, out_path: Path, duration_s: float, torque: float, opt: SynthOptions) -> dict:

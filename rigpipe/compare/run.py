@@ -254,8 +254,6 @@ def simulate_like_measured(card, spec, rig, store, op, chain, *, duration_s: flo
 
     Returns ``(DeriveResult of the simulation, SimResult, not_modelled list, sim info dict)``.
     """
-    from rigpipe.derive import apply_chain, base_radii
-
     timings = timings if timings is not None else {}
     t0 = time.perf_counter()
     import warnings
@@ -268,6 +266,24 @@ def simulate_like_measured(card, spec, rig, store, op, chain, *, duration_s: flo
     sim_warnings = sorted({str(w.message) for w in caught if w.category.__name__ != "ValidityWarning"})
     timings["simulate_s"] = time.perf_counter() - t0
     t1 = time.perf_counter()
+    res, sm = through_chain(sim, spec, rig, store, chain, op.pinion_speed_rpm, card.name)
+    timings["chain_s"] = time.perf_counter() - t1
+    info = {"card": card.name, "model_type": getattr(card, "model_type", ""),
+            "duration_s": float(sim.t[-1] - sim.t[0]), "sample_rate_hz": float(sim.fs), "grid_rate_hz": float(chain.rate_hz), "transient_discarded_s": sim.meta.get("transient_s"),
+            "pinion_speed_rpm": op.pinion_speed_rpm, "pinion_torque_Nm": op.pinion_torque_Nm,
+            "steady": sim.meta.get("steady"), "excitation": sim.meta.get("excitation"), "ltca": sim.meta.get("ltca"),
+            "sensor_models": {k: v.formula for k, v in sm.channels.items()}, "warnings": sim_warnings}
+    return res, sim, sm.not_modelled, info
+
+
+def through_chain(sim, spec, rig, store, chain, pinion_speed_rpm: float, card_name: str, *, unsteady: str = "error",
+                  outputs=COMPARED_OUTPUTS):
+    """What each sensor of ``rig`` present in ``store`` sees of ``sim`` (:func:`sensor_models`),
+    on the chain's grid, through the stored chain (:func:`rigpipe.derive.apply_chain`).
+    Returns ``(DeriveResult, sensor models)``. ``pinion_speed_rpm`` is the mean speed the encoder
+    angles are detrended by before the spline (any value close to the speed; a run-up's mean)."""
+    from rigpipe.derive import apply_chain, base_radii
+
     sm = sensor_models(sim, rig)
     fs = float(chain.rate_hz)
     ts = np.asarray(sim.t, dtype=np.float64)
@@ -276,11 +292,11 @@ def simulate_like_measured(card, spec, rig, store, op, chain, *, duration_s: flo
     grid = grid[grid <= ts[-1]]
     sim_rate = float(sim.fs)
     if sim_rate < 4.0 * float(chain.cutoff_hz):
-        raise InputError(f"--model {card.name}: simulation rate {sim_rate:.0f} Hz is too coarse for the chain's "
+        raise InputError(f"--model {card_name}: simulation rate {sim_rate:.0f} Hz is too coarse for the chain's "
                          f"cut-off {chain.cutoff_hz:.0f} Hz (need >= 4x)")
     present = set(store.channel_names)
     zp, zg = rig.gear_pair.teeth
-    wp = op.pinion_speed_rpm * 2 * math.pi / 60.0
+    wp = pinion_speed_rpm * 2 * math.pi / 60.0
     cols: dict[str, tuple[np.ndarray, float | None]] = {}
     for name, ch in sm.channels.items():
         if ch.kind == "encoder" and name in present:
@@ -316,15 +332,8 @@ def simulate_like_measured(card, spec, rig, store, op, chain, *, duration_s: flo
     rb = base_radii(spec)
     res = apply_chain(chain, grid, pinion_angle=angles.get("pinion"), gear_angle=angles.get("gear"),
                       accelerations=accs, axial_displacement=axial, base_radii=rb, teeth=(int(zp), int(zg)),
-                      nominal_pinion_rpm=op.pinion_speed_rpm, unsteady="error", outputs=COMPARED_OUTPUTS)
-    timings["chain_s"] = time.perf_counter() - t1
-    info = {"card": card.name, "model_type": getattr(card, "model_type", ""), "duration_s": float(ts[-1] - ts[0]),
-            "sample_rate_hz": sim_rate, "grid_rate_hz": fs, "transient_discarded_s": sim.meta.get("transient_s"),
-            "pinion_speed_rpm": op.pinion_speed_rpm, "pinion_torque_Nm": op.pinion_torque_Nm,
-            "steady": sim.meta.get("steady"), "excitation": sim.meta.get("excitation"), "ltca": sim.meta.get("ltca"),
-            "sensor_models": {k: v.formula for k, v in sm.channels.items()}, "warnings": sim_warnings}
-    return res, sim, sm.not_modelled, info
-
+                      nominal_pinion_rpm=pinion_speed_rpm, unsteady=unsteady, outputs=outputs)
+    return res, sm
 
 def sensor_models_loa(sim, shaft: str) -> np.ndarray:
     """LOA (y) acceleration of a shaft's body, for 3-axis accelerometers compared by their LOA component."""

@@ -62,6 +62,11 @@ MIN_DWELL_RATIO = 10.0
 MIN_WINDOWS_IN_BAND = 3
 #: smallest peak / baseline reported as a resonance (a peak under 3 dB has no half-power width)
 MIN_AMPLIFICATION = math.sqrt(2.0)
+#: order bins either side of an order whose median amplitude is its noise level
+NOISE_BINS = (3, 12)
+#: smallest peak / noise level (in its window) reported as a resonance: 20 dB (the largest of
+#: 25 windows of Rayleigh noise exceeds 4x its median with probability ~4e-4; 10x: never in practice)
+MIN_SNR = 10.0
 
 
 @dataclass
@@ -160,25 +165,41 @@ def window_row(time_s: np.ndarray, angle: np.ndarray, signals: dict[str, np.ndar
            "t_end_s": float(t_marks[-1]), "speed_rpm": 60.0 * speed_hz,
            "speed_start_rpm": 60.0 / float(rev_t[0]), "speed_end_rpm": 60.0 / float(rev_t[-1]),
            "revolutions": int(revolutions), "order_resolution": 1.0 / revolutions, "samples_per_rev": spr,
-           "amplitudes": {}, "spectra": {}}
+           "amplitudes": {}, "noise": {}, "spectra": {}}
+    tracked = np.array([o * revolutions for o in orders.orders.values()])
     phase_n = np.arange(n, dtype=np.float64) / spr          # revolutions from θ₀
     for name, x in signals.items():
         xt = resample.sample_at(np.asarray(x, dtype=np.float64), pos)
         xt = xt - xt.mean()
         xw = xt * w
-        amps = {}
+        amps, noise = {}, {}
+        X = 2.0 * np.abs(np.fft.rfft(xw)) / sw
         for label, o in orders.orders.items():
             if o >= spr / 2:
-                amps[label] = float("nan")
+                amps[label] = noise[label] = float("nan")
                 continue
             c = np.dot(xw, np.exp(-1j * TWO_PI * o * phase_n))
             amps[label] = float(2.0 * abs(c) / sw)
+            noise[label] = _noise_near(X, o * revolutions, tracked)
         row["amplitudes"][name] = amps
+        row["noise"][name] = noise
         if spectrum:
-            X = np.fft.rfft(xw)
             kmax = X.size - 1 if max_order is None else min(X.size - 1, int(math.floor(max_order * revolutions)))
-            row["spectra"][name] = (2.0 * np.abs(X[: kmax + 1]) / sw).astype(np.float32)
+            row["spectra"][name] = X[: kmax + 1].astype(np.float32)
     return row
+
+
+def _noise_near(X: np.ndarray, k0: float, tracked: np.ndarray) -> float:
+    """Median amplitude of the order bins NOISE_BINS[0]..NOISE_BINS[1] away from bin ``k0`` on
+    either side, leaving out bins within 2 of a tracked order (their Hann main lobes): the
+    noise level an order amplitude is judged against."""
+    lo, hi = NOISE_BINS
+    k = np.concatenate((np.arange(math.floor(k0) - hi, math.floor(k0) - lo + 1),
+                        np.arange(math.ceil(k0) + lo, math.ceil(k0) + hi + 1)))
+    k = k[(k >= 1) & (k < X.size)]
+    if tracked.size:
+        k = k[np.min(np.abs(k[:, None] - tracked[None, :]), axis=1) > 2.0]
+    return float(np.median(X[k])) if k.size else float("nan")
 
 
 # --------------------------------------------------------------------------- all windows
@@ -188,7 +209,8 @@ class OrderTracking:
 
     ``cuts`` is a long pandas DataFrame (one row per window × signal × order):
     ``window, time_s, t_start_s, t_end_s, speed_rpm, speed_change_rpm, signal, order_label, order,
-    frequency_hz, amplitude``. ``spectra[signal]`` is a (windows × bins) array over orders
+    frequency_hz, amplitude, noise`` (noise: the median amplitude of the order bins 3–12 bins
+    either side, tracked orders left out). ``spectra[signal]`` is a (windows × bins) array over orders
     ``k·order_resolution``.
     """
 
@@ -203,11 +225,13 @@ class OrderTracking:
     def order_resolution(self) -> float:
         return 1.0 / self.revolutions
 
-    def cut(self, signal: str, label: str) -> tuple[np.ndarray, np.ndarray, float]:
-        """(speeds rpm, amplitudes, order) of one order cut, sorted by speed."""
+    def cut(self, signal: str, label: str, *, noise: bool = False):
+        """(speeds rpm, amplitudes, order) of one order cut, sorted by speed (with ``noise``, the
+        noise levels as a 4th element)."""
         c = self.cuts
         g = c[(c["signal"] == signal) & (c["order_label"] == label)].sort_values("speed_rpm")
-        return g["speed_rpm"].to_numpy(), g["amplitude"].to_numpy(), float(self.orders.orders[label])
+        out = (g["speed_rpm"].to_numpy(), g["amplitude"].to_numpy(), float(self.orders.orders[label]))
+        return out + (g["noise"].to_numpy(),) if noise else out
 
 
 def assemble(rows: Iterable[dict], orders: OrderSet, *, revolutions: int, overlap: float) -> OrderTracking:
@@ -226,6 +250,7 @@ def assemble(rows: Iterable[dict], orders: OrderSet, *, revolutions: int, overla
     labels = list(orders.orders)
     nw, ns, no = len(rows), len(names), len(labels)
     amp = np.array([[[r["amplitudes"][s][lb] for lb in labels] for s in names] for r in rows], dtype=np.float64)
+    noi = np.array([[[r["noise"][s][lb] for lb in labels] for s in names] for r in rows], dtype=np.float64)
     rep = lambda col: np.repeat(windows[col].to_numpy(), ns * no)  # noqa: E731
     ordv = np.array([orders.orders[lb] for lb in labels])
     cuts = pd.DataFrame({
@@ -236,6 +261,7 @@ def assemble(rows: Iterable[dict], orders: OrderSet, *, revolutions: int, overla
         "order": np.tile(ordv, nw * ns)})
     cuts["frequency_hz"] = cuts["order"] * cuts["speed_rpm"] / 60.0
     cuts["amplitude"] = amp.reshape(-1)
+    cuts["noise"] = noi.reshape(-1)
     spectra = {}
     for s in names:
         if rows[0]["spectra"].get(s) is not None:
@@ -275,7 +301,8 @@ def _crossing(x0: float, y0: float, x1: float, y1: float, level: float) -> float
 
 
 def resonances(speed_rpm: np.ndarray, amplitude: np.ndarray, order: float, *, min_amplification: float = MIN_AMPLIFICATION,
-               max_peaks: int = 3, sweep_rate_rpm_s: float | None = None) -> list[dict]:
+               max_peaks: int = 3, sweep_rate_rpm_s: float | None = None, noise: np.ndarray | None = None,
+               min_snr: float = MIN_SNR) -> list[dict]:
     """Resonance peaks of one order cut (sorted by speed; NaN windows are ignored).
 
     Each peak: ``speed_rpm`` (vertex of the parabola through the peak window and its two
@@ -283,17 +310,19 @@ def resonances(speed_rpm: np.ndarray, amplitude: np.ndarray, order: float, *, mi
     peak window's), ``baseline`` and ``amplification`` (module doc), ``speed_lo_rpm`` /
     ``speed_hi_rpm`` and ``width_hz`` of the −3 dB band, ``damping_ratio`` (half-power,
     Ewins 2000 eq. (4.7)), ``windows_in_band`` and, given the sweep rate, ``dwell_ratio``
-    (T_hp/τ = 4π ζ² f_n² / ṙ) with ``notes`` where the estimate is limited. Largest first,
-    at most ``max_peaks``.
+    (T_hp/τ = 4π ζ² f_n² / ṙ) with ``notes`` where the estimate is limited. Given the windows'
+    ``noise`` levels, a peak less than ``min_snr`` × its window's noise is not a resonance
+    (``snr_db`` reported). Largest first, at most ``max_peaks``.
     """
     from scipy.signal import find_peaks, peak_prominences
 
     s = np.asarray(speed_rpm, dtype=np.float64)
     y = np.asarray(amplitude, dtype=np.float64)
+    nz = np.full(s.shape, np.nan) if noise is None else np.asarray(noise, dtype=np.float64)
     ok = np.isfinite(s) & np.isfinite(y)
-    s, y = s[ok], y[ok]
+    s, y, nz = s[ok], y[ok], nz[ok]
     srt = np.argsort(s, kind="stable")
-    s, y = s[srt], y[srt]
+    s, y, nz = s[srt], y[srt], nz[srt]
     if y.size < 3:
         return []
     idx, _ = find_peaks(y)
@@ -307,6 +336,9 @@ def resonances(speed_rpm: np.ndarray, amplitude: np.ndarray, order: float, *, mi
         base = peak - float(p)
         amp_ratio = peak / base if base > 0 else float("inf")
         if amp_ratio < min_amplification:
+            continue
+        snr = peak / nz[i] if np.isfinite(nz[i]) and nz[i] > 0 else float("inf")
+        if snr < min_snr:
             continue
         # parabolic vertex through (i-1, i, i+1)
         x0, x1, x2 = s[i - 1], s[i], s[i + 1]
@@ -330,7 +362,8 @@ def resonances(speed_rpm: np.ndarray, amplitude: np.ndarray, order: float, *, mi
         fn = order * sv / 60.0
         r = {"speed_rpm": sv, "frequency_hz": fn, "amplitude": peak, "baseline": base, "amplification": amp_ratio,
              "speed_lo_rpm": lo, "speed_hi_rpm": hi, "width_hz": None, "damping_ratio": None,
-             "windows_in_band": None, "dwell_ratio": None, "notes": []}
+             "windows_in_band": None, "dwell_ratio": None,
+             "snr_db": 20 * math.log10(snr) if math.isfinite(snr) else None, "notes": []}
         if lo is not None and hi is not None:
             width = order * (hi - lo) / 60.0
             r["width_hz"] = width
