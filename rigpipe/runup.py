@@ -9,7 +9,8 @@ axial displacement. It gives:
 - ``metrics`` (``metrics.json`` ``runup``): the settings (revolutions per window, overlap),
   the orders, the sweep's numbers (:func:`rigpipe.signal.orders.sweep_summary`) and the
   resonances of every order cut (speed, frequency, amplitude, amplification, −3 dB width,
-  damping ratio, notes);
+  damping ratio, SNR, notes): peaks ≥ 3 dB above their baseline, ≥ 20 dB above the window's
+  noise and ≥ :data:`REL_FLOOR` of the signal's largest order amplitude;
 - ``cuts``: the order cuts (``runup.parquet``);
 - ``waterfall``: each window's order spectrum (``waterfall.parquet``, long format: window,
   speed_rpm, signal, order, frequency_hz, amplitude), for the Campbell diagram.
@@ -35,6 +36,9 @@ TRACKED_SUFFIXES = ("_m", "_m_s2")
 #: signals left out (their low-pass parts are not vibration)
 UNTRACKED = ("axial_long_m",)
 SHAFT_ORDERS = 2
+#: a resonance smaller than this fraction of the signal's largest order amplitude is not reported
+#: (−40 dB: e.g. the numerical residue of a shaft order a model does not excite)
+REL_FLOOR = 0.01
 #: windows per record aimed at when choosing the revolutions per window
 TARGET_WINDOWS = 24
 
@@ -102,10 +106,12 @@ def analyse(signals: dict[str, np.ndarray], chain, *, teeth: tuple[int, int], re
     notes = list(summ["notes"])
     res_rows = []
     for s in names:
+        top = float(np.nanmax(cuts.loc[cuts["signal"] == s, "amplitude"].to_numpy(), initial=0.0))
         for lb, o in orders.orders.items():
             sp, a, _, nz = tr.cut(s, lb, noise=True)
             for p in od.resonances(sp, a, o, sweep_rate_rpm_s=summ["sweep_rate_rpm_s"] or None, noise=nz):
-                res_rows.append({"signal": s, "order_label": lb, "order": o, **p})
+                if p["amplitude"] >= REL_FLOOR * top:
+                    res_rows.append({"signal": s, "order_label": lb, "order": o, **p})
     nfull = int(np.count_nonzero(above))
     if nfull:
         notes.append(f"{nfull} order amplitude(s) above the cut-off {cut:.0f} Hz at their window's speed are "

@@ -127,6 +127,18 @@ def print_comparison(c, console, *, metrics=("rms", "kurtosis", "h1_amp", "h2_am
                      fmt(r.ratio, 3), pct(r.rel_diff), colour(verdict_text(r.passed))])
     cols = ("quantity", "metric", "unit", "measured", "simulated", "meas/sim", "rel. diff", "verdict")
     print_table(console, make_table(cols, rows, right=cols[2:]), title="Measured vs simulated (same processing chain)")
+    if c.runup_rows:                      # a run-up: resonances of the order cuts, measured vs simulated
+        rows = []
+        for r in c.runup_rows:
+            mv, u = disp(r.measured, r.unit)
+            sv, _ = disp(r.simulated, r.unit)
+            rows.append([_short_q(r.quantity), r.metric.replace("_res", " res.").replace("_", " "), u, fmt(mv), fmt(sv),
+                         pct(r.rel_diff), colour(verdict_text(r.passed))])
+        cols = ("quantity", "metric", "unit", "measured", "simulated", "rel. diff", "verdict")
+        sw = c.runup.get("sweep") or {}
+        print_table(console, make_table(cols, rows, right=cols[2:]),
+                    title=f"Run-up resonances, measured vs the model swept over the measured speed trace "
+                          f"({sw.get('speed_min_rpm', math.nan):.0f}–{sw.get('speed_max_rpm', math.nan):.0f} rpm)")
     for what, why in c.not_compared:
         console.print(f"[dim]not compared:[/] {what}: {why}")
     if c.baseline is not None:

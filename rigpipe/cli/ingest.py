@@ -85,9 +85,11 @@ def ingest_cmd(
             from rigpipe.derive import gap_line
 
             gl = [gap_line(gaps)]
+        from rigpipe.runup import load as load_runup
+
         print(json.dumps({"store": str(store.path), "input": m["input"], "channels": store.summary_rows(),
                           "warnings": m["reader"]["warnings"] + gl, "unknown_topics": m["reader"]["unknown"],
-                          "gaps": gaps or None}, default=str))
+                          "gaps": gaps or None, "runup": load_runup(store)[0]}, default=str))
         return
     if quiet:
         return
@@ -113,6 +115,9 @@ def ingest_cmd(
     con = out_console()
     print_table(con, make_table(cols, rows, right=cols[3:], box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 0)),
                 title=str(store.path))
+    from rigpipe.runup import load as load_runup, print_resonances
+
+    print_resonances(con, load_runup(store)[0])          # a run-up: resonances of the order cuts
     unk = m["reader"]["unknown"]
     if unk:
         err_console().print("[yellow]skipped unmapped topics:[/] " + ", ".join(f"{k} ({v})" for k, v in unk.items()))

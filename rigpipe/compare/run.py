@@ -522,8 +522,16 @@ def compare(rec_or_store, model, baseline=None, out=None, use_card_pair: bool = 
     def sub(lo, hi):
         return lambda f, w: say(lo + (hi - lo) * f, w)
 
-    c = compare_one(st, card, use_card_pair=use_card_pair, max_speed_spread=max_speed_spread,
-                    progress=sub(0.05, 0.55 if baseline is not None else 0.85))
+    if _is_runup(st):                 # a run-up / run-down: the model swept over the measured speed trace
+        if baseline is not None:
+            raise InputError(f"--baseline: the effect of a change is compared at one steady operating point; "
+                             f"{st.path} is a run-up (compare each run-up with the model on its own)")
+        from rigpipe.compare.runup import compare_runup
+
+        c = compare_runup(st, card, use_card_pair=use_card_pair, progress=sub(0.05, 0.85))
+    else:
+        c = compare_one(st, card, use_card_pair=use_card_pair, max_speed_spread=max_speed_spread,
+                        progress=sub(0.05, 0.55 if baseline is not None else 0.85))
     if baseline is not None:
         bst = open_store(baseline, rig=rig, progress=lambda w: say(0.55, w))
         b = compare_one(bst, card, use_card_pair=use_card_pair, max_speed_spread=max_speed_spread,
@@ -546,6 +554,15 @@ def compare(rec_or_store, model, baseline=None, out=None, use_card_pair: bool = 
     c.timings["total_s"] = time.perf_counter() - t_all
     say(1.0, "done")
     return c
+
+
+def _is_runup(st) -> bool:
+    """Whether a derived store holds a run-up analysis (unsteady record, rigpipe.runup)."""
+    p = st.file("metrics.json")
+    if not p.exists():
+        return False
+    m = json.loads(p.read_text())
+    return not m.get("stationary", True) and bool(m.get("runup"))
 
 
 def write_outputs(c: Comparison, outdir: str | Path, *, spawn: bool = False) -> dict[str, str]:

@@ -48,9 +48,19 @@ def quantity_label(q: str) -> str:
     return q
 
 
+#: run-up resonance metrics (rigpipe.compare.runup): ``<order>_res[<n>]_<what>``, e.g. ``mesh1_res_speed``
+RESONANCE_METRIC = r"^([a-z]+\d+)_res(\d*)_(speed|amp)$"
+RESONANCE_LABELS = {"speed": "resonance speed", "amp": "resonance amplitude"}
+
+
 def metric_label(m: str) -> str:
     if m in METRIC_LABELS:
         return METRIC_LABELS[m]
+    import re
+
+    rm = re.match(RESONANCE_METRIC, m)
+    if rm:
+        return f"{rm.group(1)} {RESONANCE_LABELS[rm.group(3)]}{f' {rm.group(2)}' if rm.group(2) else ''}"
     if m.startswith("h") and "_" in m:
         k, what = m[1:].split("_", 1)
         return f"mesh harmonic {k} {'amplitude' if what == 'amp' else 'frequency'}"
@@ -192,7 +202,7 @@ def parse_tolerances(tol: Mapping[str, Any] | None, where: str = "card.tolerance
     eff: dict[str, float] = {}
     if not tol:
         return out, eff
-    metric_names = list(METRIC_LABELS) + ["h*_amp", "h*_freq"]
+    metric_names = list(METRIC_LABELS) + ["h*_amp", "h*_freq", "res_speed", "res_amp"]
     tol_keys = {"rel", "rel_pct", "abs", "ratio", "ratio_min", "ratio_max"}
 
     def split(key: str) -> tuple[str, str] | None:
@@ -237,8 +247,13 @@ def parse_tolerances(tol: Mapping[str, Any] | None, where: str = "card.tolerance
 
 def lookup_tolerance(tols: Mapping[tuple[str, str], Tolerance], quantity: str, metric: str) -> Tolerance | None:
     """Most specific tolerance for (quantity, metric), or None."""
+    import re
+
     generic = metric
-    if metric.startswith("h") and "_" in metric:
+    rm = re.match(RESONANCE_METRIC, metric)
+    if rm:                             # a run-up resonance of any order: <quantity>.res_speed / res_amp
+        generic = f"res_{rm.group(3)}"
+    elif metric.startswith("h") and "_" in metric:
         generic = "h*_" + metric.split("_", 1)[1]
     for key in ((quantity, metric), (quantity, generic), ("*", metric), ("*", generic)):
         if key in tols:
@@ -521,6 +536,8 @@ class Comparison:
     outputs: dict[str, str] = field(default_factory=dict)               # report, rrd, json paths
     timings: dict[str, float] = field(default_factory=dict)
     noise: dict[str, dict] = field(default_factory=dict)              # quantity -> measured noise floor, SNR
+    runup: dict = field(default_factory=dict)                         # run-up: cuts, resonances (compare.runup)
+    runup_rows: list[MetricRow] = field(default_factory=list)         # resonances measured vs simulated
 
     # ------------------------------------------------------------------ queries
     def quantities(self) -> list[str]:
@@ -540,6 +557,8 @@ class Comparison:
             t["effects"] = list(self.effects)
         if self.baseline is not None:
             t["baseline_metrics"] = list(self.baseline.rows)
+        if self.runup_rows:
+            t["runup"] = list(self.runup_rows)
         return t
 
     @property
@@ -574,6 +593,11 @@ class Comparison:
             "outputs": dict(self.outputs),
             "timings_s": {k: round(v, 4) for k, v in self.timings.items()},
         }
+        if self.runup:
+            from rigpipe.compare.runup import runup_json
+
+            d["runup"] = runup_json(self)
+            d["runup_rows"] = [r.to_dict() for r in self.runup_rows]
         return d
 
 
@@ -582,6 +606,7 @@ VERDICT_TABLES: dict[str, str] = {
     "metrics": "measured vs simulated",
     "effects": "effect of the change",
     "baseline_metrics": "baseline: measured vs simulated",
+    "runup": "run-up resonances",
 }
 #: ``rigpipe compare``'s exit code when at least one judged row is outside its tolerance.
 EXIT_TOLERANCE_FAILED = 3

@@ -335,6 +335,10 @@ def render_html(c: Comparison) -> str:
                  "cutoffs, windows and spectral settings). Ratio = measured / simulated; relative difference = "
                  "(measured − simulated) / |simulated|.</p>")
     parts.append(_table(*rows_table(c.rows)))
+    if getattr(c, "runup", None):           # a run-up: order cuts and resonances (rigpipe.viz.runup_plots)
+        from rigpipe.viz.runup_plots import report_section
+
+        parts.append(report_section(c))
     if c.baseline is not None:
         parts.append(f"<h3>Baseline: measured vs simulated ({_esc(Path(c.baseline.recording).name)})</h3>")
         parts.append("<p>The baseline recording against the same card at its own operating point; its judged "

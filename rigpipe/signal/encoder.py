@@ -260,33 +260,57 @@ def estimate_graduation_error(edge_time: np.ndarray, edge_index: np.ndarray, lin
 
 def _line_sums(t: np.ndarray, j: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
     """Per-line sums and counts of ``u_j`` over one contiguous run of edges (see
-    :func:`estimate_graduation_error`)."""
-    # one-revolution centred trapezoid average (N+1 taps, half weight at the ends) for the
-    # edges h .. n-N+h-1, in blocks of revolutions (local cumulative sums: cache-sized
-    # temporaries, linear cost, and no precision loss from one long cumulative sum)
+    :func:`estimate_graduation_error`).
+
+    A changing speed (a run-up) is allowed for in two steps, both blind to the line pattern:
+
+    - the one-revolution average ``T_j`` of the edge times lags the edge time by the curvature
+      of t(j): for t = t_j + b·i + c·i² the trapezoid average over i = −h..h (N = 2h) is
+      t_j + c·(N²/12 + 1/6). The curvature comes from the same line one revolution either side,
+      ``D2_j = t_{j+N} − 2 t_j + t_{j−N} = 2 c N²`` (the line error cancels), so ``T_j`` is
+      corrected by ``D2_j·(1/24 + 1/(12 N²))``;
+    - what drifts slowly beyond that is removed as the mean of ``u`` over each whole revolution
+      (where the line pattern sums to zero), interpolated linearly between revolution centres.
+
+    Without them a 400 -> 1300 rpm ramp in 2 s gave 201 arcsec peak to peak of line "error" on an
+    encoder without any (0.12 arcsec at a steady speed); the first edges and the last of a run,
+    one revolution and a half at each end, are not used."""
+    # one-revolution centred trapezoid average (N+1 taps, half weight at the ends) in blocks of
+    # revolutions (local cumulative sums: cache-sized temporaries, linear cost, and no precision
+    # loss from one long cumulative sum)
     h = N // 2
     n = t.size
-    M = n - N
+    first, last = h, n - N - h              # window starts s: window s..s+N, centre s+h, D2 needs s-h .. s+N+h
+    M = last - first
+    if M < N:
+        return np.zeros(N), np.zeros(N)
     t0 = t[0]
-    acc = np.zeros(N)
+    u_all = np.empty(M)
+    k2 = 1.0 / 24.0 + 1.0 / (12.0 * N * N)
     B = 8 * N                     # a multiple of N: every block starts at the same line
-    for s0 in range(0, M, B):
-        s1 = min(s0 + B, M)
-        L = s1 - s0
-        tt = t[s0:s1 + N] - t0
+    for b0 in range(0, M, B):
+        b1 = min(b0 + B, M)
+        L = b1 - b0
+        s0 = first + b0
+        tt = t[s0 - h:s0 + L + N + h] - t0          # local index 0 is edge s0 - h
         c = np.empty(tt.size + 1)
         c[0] = 0.0
         np.cumsum(tt, out=c[1:])
-        lo, hi = tt[:L], tt[N:N + L]
-        T = ((c[N + 1:N + 1 + L] - c[:L]) - 0.5 * (lo + hi)) / N
-        u = (TWO_PI / (hi - lo)) * (tt[h:h + L] - T)
-        start = int(j[s0 + h] % N)
-        R = (start + L + N - 1) // N
-        buf = np.zeros(R * N)
-        buf[start:start + L] = u
-        acc += buf.reshape(R, N).sum(axis=0)
-    start = int(j[h] % N)
-    cnt = np.full(N, M // N, dtype=np.float64)        # edges h .. h+M-1 are lines start, start+1, ...
+        lo, hi = tt[h:h + L], tt[h + N:h + N + L]
+        T = ((c[h + N + 1:h + N + 1 + L] - c[h:h + L]) - 0.5 * (lo + hi)) / N
+        ctr = tt[2 * h:2 * h + L]
+        d2 = tt[N + 2 * h:N + 2 * h + L] - 2.0 * ctr + tt[:L]
+        u_all[b0:b1] = (TWO_PI / (hi - lo)) * (ctr - (T - k2 * d2))
+    R = M // N
+    if R >= 2:                    # the slow drift: per-revolution means, linear between their centres
+        means = u_all[:R * N].reshape(R, N).mean(axis=1)
+        u_all -= np.interp(np.arange(M, dtype=np.float64), np.arange(R) * N + 0.5 * (N - 1), means)
+    start = int(j[first + h] % N)
+    Rb = (start + M + N - 1) // N
+    buf = np.zeros(Rb * N)
+    buf[start:start + M] = u_all
+    acc = buf.reshape(Rb, N).sum(axis=0)
+    cnt = np.full(N, M // N, dtype=np.float64)        # centres first+h .. are lines start, start+1, ...
     extra = M % N
     cnt[(start + np.arange(extra)) % N] += 1
     return acc, cnt

@@ -92,6 +92,10 @@ def log_comparison(c: Comparison, rec, *, n_harmonics: int = 6, max_time_samples
 
     rr.log("metrics", rr.TextDocument(comparison_markdown(c), media_type=rr.MediaType.MARKDOWN),
            static=True, recording=rec)
+    if getattr(c, "runup", None):         # a run-up: order cuts against speed (rigpipe.viz.runup_plots)
+        from rigpipe.viz.runup_plots import log_runup_comparison
+
+        log_runup_comparison(c, rec)
     for q, s in c.signals.items():
         unit = s.unit
         n = min(len(s.t), max_time_samples)
