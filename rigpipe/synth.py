@@ -315,6 +315,8 @@ def synth(card, rig=None, duration_s: float = 1.0, out_path: str | Path = "synth
 
     opt = options or SynthOptions()
     card = card if isinstance(card, Card) else load_card(card)
+    if speed_profile is not None:
+        duration_s = speed_profile.duration_s
     if not (duration_s > 0 and math.isfinite(duration_s)):
         raise InputError(f"--duration: must be > 0 s, got {duration_s}")
     if rig is None:
@@ -336,7 +338,6 @@ def synth(card, rig=None, duration_s: float = 1.0, out_path: str | Path = "synth
     if speed_profile is not None:
         from rigpipe.dynamics.runup_sim import quasi_static_runup
 
-        duration_s = speed_profile.duration_s
         rs = quasi_static_runup(card.prepare(rig.gear_pair, torque), speed_profile, executor=executor)
         sim = rs.sim
         rpm = float(sim.meta["pinion_speed_rpm"])

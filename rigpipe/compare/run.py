@@ -460,18 +460,8 @@ def compare_one(store, card, *, use_card_pair: bool = False, progress: Callable[
     timings["tables_s"] = time.perf_counter() - t2
     opd = op.as_dict()
     opd.update(recording_times(m, window))
-    model = {"name": card.name, "kind": getattr(card, "model_type", ""), "title": getattr(card, "description", ""),
-             "path": str(getattr(card, "path", "")),
-             "sources": list((getattr(card, "raw", {}) or {}).get("_model_sources", [])),
-             "parameter_sources": dict(getattr(card, "sources", {}) or {}),
-             "chosen_by_us": list(getattr(card, "chosen", []) or []),
-             "tolerances": dict(getattr(card, "tolerances", {}) or {}),
-             "validity": {k: list(v) for k, v in (getattr(card, "validity", {}) or {}).items()},
-             "pair_source": pair_source,
-             "effect_tolerances_pp": eff_tols}
-    inputs = {str(m["input"]["path"]): m["input"]["sha256"]}
-    if getattr(card, "path", None) and Path(card.path).exists():
-        inputs[str(card.path)] = sha256_file(card.path)
+    model = model_summary(card, pair_source, eff_tols)
+    inputs = input_hashes(m, card)
     c = Comparison(recording=str(m["input"]["path"]), model=model, operating_point=opd,
                    processing_chain=chain.to_dict(), rows=sort_rows(rows), signals=signals, not_compared=not_compared,
                    warnings=warnings + list(sim_info.get("warnings", [])) + [f"simulated side: {n}" for n in sim_res.notes],
@@ -554,6 +544,26 @@ def compare(rec_or_store, model, baseline=None, out=None, use_card_pair: bool = 
     c.timings["total_s"] = time.perf_counter() - t_all
     say(1.0, "done")
     return c
+
+
+def model_summary(card, pair_source: str, eff_tols: dict) -> dict:
+    """The card as ``comparison.json`` / the report describe it."""
+    return {"name": card.name, "kind": getattr(card, "model_type", ""), "title": getattr(card, "description", ""),
+            "path": str(getattr(card, "path", "")),
+            "sources": list((getattr(card, "raw", {}) or {}).get("_model_sources", [])),
+            "parameter_sources": dict(getattr(card, "sources", {}) or {}),
+            "chosen_by_us": list(getattr(card, "chosen", []) or []),
+            "tolerances": dict(getattr(card, "tolerances", {}) or {}),
+            "validity": {k: list(v) for k, v in (getattr(card, "validity", {}) or {}).items()},
+            "pair_source": pair_source, "effect_tolerances_pp": eff_tols}
+
+
+def input_hashes(manifest: dict, card) -> dict[str, str]:
+    """SHA-256 of the recording (from the manifest) and of the card file."""
+    inputs = {str(manifest["input"]["path"]): manifest["input"]["sha256"]}
+    if getattr(card, "path", None) and Path(card.path).exists():
+        inputs[str(card.path)] = sha256_file(card.path)
+    return inputs
 
 
 def _is_runup(st) -> bool:

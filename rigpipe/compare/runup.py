@@ -23,7 +23,6 @@ from __future__ import annotations
 import json
 import math
 import time
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -111,12 +110,12 @@ def compare_runup(store, card, *, use_card_pair: bool = False, progress: Callabl
     import pyarrow.parquet as pq
 
     from rigpipe.compare.operating import check_validity, measure_operating_point
-    from rigpipe.compare.run import recording_times, resolve_pair, software_versions, through_chain
+    from rigpipe.compare.run import (input_hashes, model_summary, recording_times, resolve_pair, software_versions,
+                                     through_chain)
     from rigpipe.compare.table import Comparison, parse_tolerances
     from rigpipe.derive import ProcessingChain
     from rigpipe.dynamics.runup_sim import quasi_static_runup
     from rigpipe.runup import analyse, load
-    from rigpipe.store import sha256_file
 
     say = progress or (lambda f, w: None)
     timings: dict[str, float] = {}
@@ -171,17 +170,8 @@ def compare_runup(store, card, *, use_card_pair: bool = False, progress: Callabl
     opd.update(recording_times(m, window))
     opd.update({"speed_min_rpm": lo, "speed_max_rpm": hi, "sweep_rate_rpm_s": meas["sweep"]["sweep_rate_rpm_s"],
                 "direction": meas["sweep"]["direction"]})
-    model_d = {"name": card.name, "kind": getattr(card, "model_type", ""), "title": getattr(card, "description", ""),
-               "path": str(getattr(card, "path", "")),
-               "sources": list((getattr(card, "raw", {}) or {}).get("_model_sources", [])),
-               "parameter_sources": dict(getattr(card, "sources", {}) or {}),
-               "chosen_by_us": list(getattr(card, "chosen", []) or []),
-               "tolerances": dict(getattr(card, "tolerances", {}) or {}),
-               "validity": {k: list(v) for k, v in (getattr(card, "validity", {}) or {}).items()},
-               "pair_source": pair_source, "effect_tolerances_pp": eff_tols}
-    inputs = {str(m["input"]["path"]): m["input"]["sha256"]}
-    if getattr(card, "path", None) and Path(card.path).exists():
-        inputs[str(card.path)] = sha256_file(card.path)
+    model_d = model_summary(card, pair_source, eff_tols)
+    inputs = input_hashes(m, card)
     sim_info = {"card": card.name, "model_type": getattr(card, "model_type", ""),
                 "duration_s": float(rs.sim.t[-1]), "sample_rate_hz": float(rs.sim.fs),
                 "grid_rate_hz": float(chain.rate_hz), "pinion_speed_rpm": float(np.mean(profile.rpm)),

@@ -14,7 +14,6 @@ The matplotlib figures use the shared style (:mod:`rigpipe.viz.plotstyle`).
 from __future__ import annotations
 
 import html
-import math
 
 import numpy as np
 
@@ -114,15 +113,7 @@ def log_runup(rec, store) -> bool:
     m, cuts, _ = load(store)
     if cuts is None:
         return False
-    for (sig, lb), g in cuts.groupby(["signal", "order_label"], observed=True, sort=False):
-        g = g.sort_values("time_s")
-        y = g["amplitude"].to_numpy(dtype=np.float64)
-        ok = np.isfinite(y)
-        if not ok.any():
-            continue
-        idx = [rr.TimeColumn("speed_rpm", sequence=np.rint(g["speed_rpm"].to_numpy()[ok]).astype(np.int64)),
-               rr.TimeColumn("time", duration=(g["time_s"].to_numpy()[ok] * 1e9).astype("timedelta64[ns]"))]
-        rr.send_columns(f"runup/{sig}/{lb}", indexes=idx, columns=rr.Scalars.columns(scalars=y[ok]), recording=rec)
+    _send_cuts(rec, "runup", cuts, with_time=True)
     rows = (m or {}).get("resonances") or []
     if rows:
         from rigpipe.runup import RESONANCE_COLUMNS, resonance_rows
@@ -134,16 +125,20 @@ def log_runup(rec, store) -> bool:
     return True
 
 
-def _send_cuts(rec, prefix: str, cuts) -> None:
+def _send_cuts(rec, prefix: str, cuts, *, with_time: bool = False) -> None:
+    """One scalar series per signal and order, ``<prefix>/<signal>/<order>``, on the ``speed_rpm``
+    sequence timeline (and with ``with_time`` the ``time`` timeline, the window's centre)."""
     import rerun as rr
 
     for (sig, lb), g in cuts.groupby(["signal", "order_label"], observed=True, sort=False):
-        g = g.sort_values("speed_rpm")
+        g = g.sort_values("time_s" if with_time else "speed_rpm")
         y = g["amplitude"].to_numpy(dtype=np.float64)
         ok = np.isfinite(y)
         if not ok.any():
             continue
         idx = [rr.TimeColumn("speed_rpm", sequence=np.rint(g["speed_rpm"].to_numpy()[ok]).astype(np.int64))]
+        if with_time:
+            idx.append(rr.TimeColumn("time", duration=(g["time_s"].to_numpy()[ok] * 1e9).astype("timedelta64[ns]")))
         rr.send_columns(f"{prefix}/{sig}/{lb}", indexes=idx, columns=rr.Scalars.columns(scalars=y[ok]), recording=rec)
 
 
