@@ -20,6 +20,8 @@ import numpy as np
 from rigpipe.viz import plotstyle as ps
 
 DB_RANGE = 60.0
+#: frequency rows of the Campbell image
+FREQ_BINS = 400
 
 
 def _unit(signal: str) -> str:
@@ -48,16 +50,24 @@ def figure_campbell(waterfall, signal: str, orders: dict[str, float], *, natural
     ref = float(np.nanmax(a)) if np.isfinite(a).any() and np.nanmax(a) > 0 else 1.0
     db = 20 * np.log10(np.maximum(a, ref * 10 ** (-DB_RANGE / 20)) / ref)
     srt = np.argsort(sp)
-    # each window is a vertical strip at its speed: frequency bins of that window
-    S = np.repeat(sp[srt][:, None], nb, axis=1)
-    m = ax.scatter(S.reshape(-1), f[srt].reshape(-1), c=db[srt].reshape(-1), s=4, marker="s", cmap="viridis",
-                   vmin=-DB_RANGE, vmax=0, linewidths=0)
-    fig.colorbar(m, ax=ax, label=f"dB re {ref:.3g} {_unit(signal)}")
+    # each window's spectrum on a common frequency axis (its bins are orders: f = o·n/60), one
+    # column per window between the midpoints of its neighbours' speeds
     top = max_hz or float(np.nanmax(f))
+    fa = np.linspace(0.0, top, FREQ_BINS + 1)
+    fc = 0.5 * (fa[1:] + fa[:-1])
+    img = np.stack([np.interp(fc, f[i], db[i], right=np.nan) for i in srt], axis=1)
+    s_sorted = sp[srt]
+    mid = 0.5 * (s_sorted[1:] + s_sorted[:-1])
+    if mid.size:
+        edges = np.concatenate(([2 * s_sorted[0] - mid[0]], mid, [2 * s_sorted[-1] - mid[-1]]))
+    else:
+        edges = np.array([s_sorted[0] - 1.0, s_sorted[0] + 1.0])
+    m = ax.pcolormesh(edges, fa, img, cmap="viridis", vmin=-DB_RANGE, vmax=0, shading="flat")
+    fig.colorbar(m, ax=ax, label=f"dB re {ref:.3g} {_unit(signal)}")
     n = np.array([sp.min(), sp.max()])
     for lb, o in orders.items():
         if lb.startswith("mesh"):
-            ax.plot(n, o * n / 60.0, color="w", lw=0.8, ls="--")
+            ax.plot(n, o * n / 60.0, color="w", lw=0.6, ls="--", alpha=0.7)
             ax.annotate(lb, (n[-1], min(o * n[-1] / 60.0, top)), color="k", fontsize=7, ha="right", va="bottom")
     for fn in natural_hz or ():
         if fn <= top:
