@@ -92,9 +92,10 @@ def print_comparison(c, console, *, metrics=("rms", "kurtosis", "h1_amp", "h2_am
     from rigpipe.compare.table import display as disp, fmt, pct, rows_table, shown, verdict_summary, verdict_text
 
     op = c.operating_point
-    console.print(f"[bold]{Path(c.recording).name}[/] vs model [bold]{c.model.get('name')}[/] at "
-                  f"{op.get('pinion_speed_rpm', math.nan):.1f} rpm, {op.get('pinion_torque_Nm', math.nan):.1f} N·m "
-                  f"pinion torque ({op.get('torque_source')})")
+    where = (f"over a run-{op['direction']} {op['speed_min_rpm']:.0f}–{op['speed_max_rpm']:.0f} rpm"
+             if op.get("direction") in ("up", "down") else f"at {op.get('pinion_speed_rpm', math.nan):.1f} rpm")
+    console.print(f"[bold]{Path(c.recording).name}[/] vs model [bold]{c.model.get('name')}[/] {where}, "
+                  f"{op.get('pinion_torque_Nm', math.nan):.1f} N·m pinion torque ({op.get('torque_source')})")
     for w in c.warnings:
         console.print(f"[yellow]warning:[/] {w}")
 
@@ -126,7 +127,8 @@ def print_comparison(c, console, *, metrics=("rms", "kurtosis", "h1_amp", "h2_am
         rows.append([_short_q(r.quantity), _short_m(r.metric), u, fmt(mv), fmt(sv),
                      fmt(r.ratio, 3), pct(r.rel_diff), colour(verdict_text(r.passed))])
     cols = ("quantity", "metric", "unit", "measured", "simulated", "meas/sim", "rel. diff", "verdict")
-    print_table(console, make_table(cols, rows, right=cols[2:]), title="Measured vs simulated (same processing chain)")
+    if rows or not c.runup_rows:          # a run-up has no steady metrics table
+        print_table(console, make_table(cols, rows, right=cols[2:]), title="Measured vs simulated (same processing chain)")
     if c.runup_rows:                      # a run-up: resonances of the order cuts, measured vs simulated
         rows = []
         for r in c.runup_rows:
