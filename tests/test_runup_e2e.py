@@ -171,3 +171,21 @@ def test_quasi_static_runup_at_a_constant_speed_is_the_steady_state():
     w = 2 * np.pi * n / 60
     np.testing.assert_allclose(rs.sim.theta_p[:m] - w * rs.sim.t[:m], ref.theta_p[:m] - w * ref.t[:m],
                                atol=2e-3 * np.ptp(ref.theta_p[:m] - w * ref.t[:m]))
+
+
+def test_log_runup_into_rerun(runup, tmp_path):
+    """rigpipe.viz.runup_plots.log_runup (for rigpipe.viz.rerun_log.write_recording): the order cuts
+    of a run-up store go into a recording; a steady store logs nothing and says so."""
+    import rerun as rr
+
+    from rigpipe.store import Store
+    from rigpipe.viz.runup_plots import log_runup
+
+    _, _, doc = runup
+    rec = rr.RecordingStream("rigpipe_test_runup")
+    out = tmp_path / "r.rrd"
+    rec.save(str(out))
+    assert log_runup(rec, Store.open(doc["store"])) is True
+    rec.flush()
+    rec.disconnect()
+    assert out.stat().st_size > 1000

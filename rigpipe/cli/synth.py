@@ -72,8 +72,9 @@ def synth_cmd(
     from rigpipe.cli.console import Steps
 
     profile = speed_profile(ramp, steps, speed_trace, duration, speed_rpm)
-    if profile is None and duration is None:
-        raise InputError("--duration: needed (the recorded duration, s) unless a --speed-trace gives it")
+    if profile is None and duration is None:          # a usage mistake: error line + "try --help"
+        raise typer.BadParameter("missing: the recorded duration, s (a --speed-trace sets its own)",
+                                 param_hint="'--duration'")
     with Steps(enabled=not (as_json or quiet)) as st:
         st.step("simulating" if profile is None else f"simulating the sweep's steady states ({profile.source})")
         res = synth(model, rig, duration or 0.0, out, faults, pinion_speed_rpm=speed_rpm, pinion_torque_Nm=torque_Nm,
