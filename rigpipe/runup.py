@@ -123,10 +123,11 @@ def analyse(signals: dict[str, np.ndarray], chain, *, teeth: tuple[int, int], re
         nb = sp.shape[1]
         bins = np.arange(nb) / R
         f = np.outer(tr.windows["speed_rpm"].to_numpy() / 60.0, bins)
-        wf.append(pd.DataFrame({"window": np.repeat(tr.windows["window"].to_numpy(), nb),
-                                "speed_rpm": np.repeat(tr.windows["speed_rpm"].to_numpy(), nb),
-                                "signal": s, "order": np.tile(bins, len(tr.windows)),
-                                "frequency_hz": f.reshape(-1), "amplitude": sp.reshape(-1).astype(np.float32)}))
+        wf.append(pd.DataFrame({"window": np.repeat(tr.windows["window"].to_numpy(), nb).astype(np.int32),
+                                "speed_rpm": np.repeat(tr.windows["speed_rpm"].to_numpy(), nb).astype(np.float32),
+                                "signal": s, "order": np.tile(bins, len(tr.windows)).astype(np.float32),
+                                "frequency_hz": f.reshape(-1).astype(np.float32),
+                                "amplitude": sp.reshape(-1).astype(np.float32)}))   # display data: float32
     waterfall = pd.concat(wf, ignore_index=True) if wf else pd.DataFrame()
     if not waterfall.empty:
         waterfall["signal"] = pd.Categorical(waterfall["signal"], categories=names)
