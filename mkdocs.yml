@@ -78,7 +78,7 @@ nav:
       # - Derive in blocks: block-derive.md
       - Accumulating metrics: accumulating-metrics.md
       - Large CAN logs: can-logs.md
-      # - Run-ups: run-ups.md
+      - Run-ups: run-ups.md
       - Campaigns: campaigns.md
   - Explanation:
       - Architecture: architecture.md

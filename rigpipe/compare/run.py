@@ -254,8 +254,6 @@ def simulate_like_measured(card, spec, rig, store, op, chain, *, duration_s: flo
 
     Returns ``(DeriveResult of the simulation, SimResult, not_modelled list, sim info dict)``.
     """
-    from rigpipe.derive import apply_chain, base_radii
-
     timings = timings if timings is not None else {}
     t0 = time.perf_counter()
     import warnings
@@ -268,6 +266,24 @@ def simulate_like_measured(card, spec, rig, store, op, chain, *, duration_s: flo
     sim_warnings = sorted({str(w.message) for w in caught if w.category.__name__ != "ValidityWarning"})
     timings["simulate_s"] = time.perf_counter() - t0
     t1 = time.perf_counter()
+    res, sm = through_chain(sim, spec, rig, store, chain, op.pinion_speed_rpm, card.name)
+    timings["chain_s"] = time.perf_counter() - t1
+    info = {"card": card.name, "model_type": getattr(card, "model_type", ""),
+            "duration_s": float(sim.t[-1] - sim.t[0]), "sample_rate_hz": float(sim.fs), "grid_rate_hz": float(chain.rate_hz), "transient_discarded_s": sim.meta.get("transient_s"),
+            "pinion_speed_rpm": op.pinion_speed_rpm, "pinion_torque_Nm": op.pinion_torque_Nm,
+            "steady": sim.meta.get("steady"), "excitation": sim.meta.get("excitation"), "ltca": sim.meta.get("ltca"),
+            "sensor_models": {k: v.formula for k, v in sm.channels.items()}, "warnings": sim_warnings}
+    return res, sim, sm.not_modelled, info
+
+
+def through_chain(sim, spec, rig, store, chain, pinion_speed_rpm: float, card_name: str, *, unsteady: str = "error",
+                  outputs=COMPARED_OUTPUTS):
+    """What each sensor of ``rig`` present in ``store`` sees of ``sim`` (:func:`sensor_models`),
+    on the chain's grid, through the stored chain (:func:`rigpipe.derive.apply_chain`).
+    Returns ``(DeriveResult, sensor models)``. ``pinion_speed_rpm`` is the mean speed the encoder
+    angles are detrended by before the spline (any value close to the speed; a run-up's mean)."""
+    from rigpipe.derive import apply_chain, base_radii
+
     sm = sensor_models(sim, rig)
     fs = float(chain.rate_hz)
     ts = np.asarray(sim.t, dtype=np.float64)
@@ -276,11 +292,11 @@ def simulate_like_measured(card, spec, rig, store, op, chain, *, duration_s: flo
     grid = grid[grid <= ts[-1]]
     sim_rate = float(sim.fs)
     if sim_rate < 4.0 * float(chain.cutoff_hz):
-        raise InputError(f"--model {card.name}: simulation rate {sim_rate:.0f} Hz is too coarse for the chain's "
+        raise InputError(f"--model {card_name}: simulation rate {sim_rate:.0f} Hz is too coarse for the chain's "
                          f"cut-off {chain.cutoff_hz:.0f} Hz (need >= 4x)")
     present = set(store.channel_names)
     zp, zg = rig.gear_pair.teeth
-    wp = op.pinion_speed_rpm * 2 * math.pi / 60.0
+    wp = pinion_speed_rpm * 2 * math.pi / 60.0
     cols: dict[str, tuple[np.ndarray, float | None]] = {}
     for name, ch in sm.channels.items():
         if ch.kind == "encoder" and name in present:
@@ -316,15 +332,8 @@ def simulate_like_measured(card, spec, rig, store, op, chain, *, duration_s: flo
     rb = base_radii(spec)
     res = apply_chain(chain, grid, pinion_angle=angles.get("pinion"), gear_angle=angles.get("gear"),
                       accelerations=accs, axial_displacement=axial, base_radii=rb, teeth=(int(zp), int(zg)),
-                      nominal_pinion_rpm=op.pinion_speed_rpm, unsteady="error", outputs=COMPARED_OUTPUTS)
-    timings["chain_s"] = time.perf_counter() - t1
-    info = {"card": card.name, "model_type": getattr(card, "model_type", ""), "duration_s": float(ts[-1] - ts[0]),
-            "sample_rate_hz": sim_rate, "grid_rate_hz": fs, "transient_discarded_s": sim.meta.get("transient_s"),
-            "pinion_speed_rpm": op.pinion_speed_rpm, "pinion_torque_Nm": op.pinion_torque_Nm,
-            "steady": sim.meta.get("steady"), "excitation": sim.meta.get("excitation"), "ltca": sim.meta.get("ltca"),
-            "sensor_models": {k: v.formula for k, v in sm.channels.items()}, "warnings": sim_warnings}
-    return res, sim, sm.not_modelled, info
-
+                      nominal_pinion_rpm=pinion_speed_rpm, unsteady=unsteady, outputs=outputs)
+    return res, sm
 
 def sensor_models_loa(sim, shaft: str) -> np.ndarray:
     """LOA (y) acceleration of a shaft's body, for 3-axis accelerometers compared by their LOA component."""
@@ -451,18 +460,8 @@ def compare_one(store, card, *, use_card_pair: bool = False, progress: Callable[
     timings["tables_s"] = time.perf_counter() - t2
     opd = op.as_dict()
     opd.update(recording_times(m, window))
-    model = {"name": card.name, "kind": getattr(card, "model_type", ""), "title": getattr(card, "description", ""),
-             "path": str(getattr(card, "path", "")),
-             "sources": list((getattr(card, "raw", {}) or {}).get("_model_sources", [])),
-             "parameter_sources": dict(getattr(card, "sources", {}) or {}),
-             "chosen_by_us": list(getattr(card, "chosen", []) or []),
-             "tolerances": dict(getattr(card, "tolerances", {}) or {}),
-             "validity": {k: list(v) for k, v in (getattr(card, "validity", {}) or {}).items()},
-             "pair_source": pair_source,
-             "effect_tolerances_pp": eff_tols}
-    inputs = {str(m["input"]["path"]): m["input"]["sha256"]}
-    if getattr(card, "path", None) and Path(card.path).exists():
-        inputs[str(card.path)] = sha256_file(card.path)
+    model = model_summary(card, pair_source, eff_tols)
+    inputs = input_hashes(m, card)
     c = Comparison(recording=str(m["input"]["path"]), model=model, operating_point=opd,
                    processing_chain=chain.to_dict(), rows=sort_rows(rows), signals=signals, not_compared=not_compared,
                    warnings=warnings + list(sim_info.get("warnings", [])) + [f"simulated side: {n}" for n in sim_res.notes],
@@ -513,8 +512,16 @@ def compare(rec_or_store, model, baseline=None, out=None, use_card_pair: bool = 
     def sub(lo, hi):
         return lambda f, w: say(lo + (hi - lo) * f, w)
 
-    c = compare_one(st, card, use_card_pair=use_card_pair, max_speed_spread=max_speed_spread,
-                    progress=sub(0.05, 0.55 if baseline is not None else 0.85))
+    if _is_runup(st):                 # a run-up / run-down: the model swept over the measured speed trace
+        if baseline is not None:
+            raise InputError(f"--baseline: the effect of a change is compared at one steady operating point; "
+                             f"{st.path} is a run-up (compare each run-up with the model on its own)")
+        from rigpipe.compare.runup import compare_runup
+
+        c = compare_runup(st, card, use_card_pair=use_card_pair, progress=sub(0.05, 0.85))
+    else:
+        c = compare_one(st, card, use_card_pair=use_card_pair, max_speed_spread=max_speed_spread,
+                        progress=sub(0.05, 0.55 if baseline is not None else 0.85))
     if baseline is not None:
         bst = open_store(baseline, rig=rig, progress=lambda w: say(0.55, w))
         b = compare_one(bst, card, use_card_pair=use_card_pair, max_speed_spread=max_speed_spread,
@@ -537,6 +544,35 @@ def compare(rec_or_store, model, baseline=None, out=None, use_card_pair: bool = 
     c.timings["total_s"] = time.perf_counter() - t_all
     say(1.0, "done")
     return c
+
+
+def model_summary(card, pair_source: str, eff_tols: dict) -> dict:
+    """The card as ``comparison.json`` / the report describe it."""
+    return {"name": card.name, "kind": getattr(card, "model_type", ""), "title": getattr(card, "description", ""),
+            "path": str(getattr(card, "path", "")),
+            "sources": list((getattr(card, "raw", {}) or {}).get("_model_sources", [])),
+            "parameter_sources": dict(getattr(card, "sources", {}) or {}),
+            "chosen_by_us": list(getattr(card, "chosen", []) or []),
+            "tolerances": dict(getattr(card, "tolerances", {}) or {}),
+            "validity": {k: list(v) for k, v in (getattr(card, "validity", {}) or {}).items()},
+            "pair_source": pair_source, "effect_tolerances_pp": eff_tols}
+
+
+def input_hashes(manifest: dict, card) -> dict[str, str]:
+    """SHA-256 of the recording (from the manifest) and of the card file."""
+    inputs = {str(manifest["input"]["path"]): manifest["input"]["sha256"]}
+    if getattr(card, "path", None) and Path(card.path).exists():
+        inputs[str(card.path)] = sha256_file(card.path)
+    return inputs
+
+
+def _is_runup(st) -> bool:
+    """Whether a derived store holds a run-up analysis (unsteady record, rigpipe.runup)."""
+    p = st.file("metrics.json")
+    if not p.exists():
+        return False
+    m = json.loads(p.read_text())
+    return not m.get("stationary", True) and bool(m.get("runup"))
 
 
 def write_outputs(c: Comparison, outdir: str | Path, *, spawn: bool = False) -> dict[str, str]:
