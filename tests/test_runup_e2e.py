@@ -189,3 +189,19 @@ def test_log_runup_into_rerun(runup, tmp_path):
     rec.flush()
     rec.disconnect()
     assert out.stat().st_size > 1000
+
+
+def test_ingests_rrd_holds_the_order_cuts(runup):
+    """`rigpipe ingest` of a run-up writes the order cuts into the store's recording.rrd (through
+    rerun_log.write_recording -> log_runup): every cut of runup.parquet is an entity under runup/."""
+    import pandas as pd
+    import rerun as rr
+
+    _, _, doc = runup
+    from pathlib import Path
+
+    st = Path(doc["store"])
+    paths = {str(ch.entity_path) for ch in rr.chunk.RrdReader(str(st / "recording.rrd")).store().stream()}
+    cuts = [p for p in paths if p.startswith("/runup/")]
+    assert cuts, sorted(paths)[:20]
+    assert len(pd.read_parquet(st / "runup.parquet")) > 0

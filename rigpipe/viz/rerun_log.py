@@ -39,6 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rigpipe.viz.runup_plots import log_runup
+
 
 GROUPS = {"encoders": "encoders and TE", "loa": "LOA acceleration", "accelerometers": "accelerometers",
           "axial": "axial displacement", "scalars": "temperatures and scalars"}
@@ -101,6 +103,8 @@ def blueprint(present: set[str]):
     docs = rrb.Vertical(rrb.TextDocumentView(origin="docs/metrics", name="metrics"),
                         rrb.TextDocumentView(origin="docs/rrd", name="contents"),
                         rrb.TextDocumentView(origin="docs/rig", name="rig"))
+    if "runup" in present:
+        ts.append(rrb.TimeSeriesView(origin="runup", name="order cuts (timeline speed_rpm: amplitude against speed)"))
     raw = rrb.TimeSeriesView(origin="raw", name="raw channels")
     main = rrb.Horizontal(rrb.Vertical(*ts, raw) if ts else raw,
                           rrb.Vertical(*right) if right else rrb.Spatial2DView(origin="none", name="no spectra"),
@@ -443,6 +447,8 @@ def write_recording(store_path, result=None, path=None, *, spawn: bool = False,
     def log(rec):
         rec.send_recording_name(st.path.stem)
         present = log_store(rec, st, plan=plan)
+        if log_runup(rec, st):               # a run-up: order cuts against speed
+            present.add("runup")
         rec.send_blueprint(blueprint(present))
 
     if out.resolve() == st.file("recording.rrd").resolve():

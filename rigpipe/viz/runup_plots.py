@@ -114,8 +114,7 @@ def log_runup(rec, store) -> bool:
     """Log a derived store's order cuts into ``rec`` (Rerun): one scalar series per signal and
     order, ``runup/<signal>/<order label>``, on a sequence timeline ``speed_rpm`` (the window's
     mean speed, rounded to the rpm) and the ``time`` timeline (the window's centre). Returns
-    False when the store holds no run-up. The lead / ``rrd`` helper calls it from
-    :func:`rigpipe.viz.rerun_log.write_recording`."""
+    False when the store holds no run-up. Called by :func:`rigpipe.viz.rerun_log.write_recording`."""
     import rerun as rr
 
     from rigpipe.runup import load
