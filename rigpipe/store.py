@@ -61,7 +61,7 @@ GAP_FACTOR = 1.5
 _MAX_LISTED_GAPS = 20
 #: The stages of a store, in order, and the files each writes inside it.
 STAGES = ("store", "derive", "rrd")
-STAGE_FILES = {"store": (), "derive": ("derived.parquet", "metrics.json", "spectra.parquet"),
+STAGE_FILES = {"store": (), "derive": ("derived.parquet", "metrics.json", "spectra.parquet", "trends.parquet"),
                "rrd": ("recording.rrd",)}
 
 

@@ -244,8 +244,17 @@ def estimate_graduation_error(edge_time: np.ndarray, edge_index: np.ndarray, lin
             ra, rc = _line_sums(t[a:b], j[a:b], N)
             acc += ra
             cnt += rc
+    missing = int(j[-1] - j[0]) + 1 - j.size
+    return graduation_from_sums(acc, cnt, N, exclude_orders=exclude_orders, name=name, missing=missing)
+
+
+def graduation_from_sums(acc: np.ndarray, cnt: np.ndarray, lines_per_rev: int, *, exclude_orders: Iterable[int] = (),
+                         name: str = "encoder", missing: int = 0) -> GraduationEstimate:
+    """The estimate of :func:`estimate_graduation_error` from its per-line sums and counts of
+    ``u_j`` (:func:`_line_sums`, added up over the contiguous runs, e.g. block by block of a long
+    record); ``missing``: edges missing in edge_index (for the message)."""
+    N = int(lines_per_rev)
     if cnt.sum() < 3 * N:
-        missing = int(j[-1] - j[0]) + 1 - j.size
         raise InputError(f"{name}: graduation correction needs at least 4 revolutions of contiguous edges "
                          f"({cnt.sum() / N + (1 if cnt.sum() else 0):.1f} usable"
                          f"{f'; {missing} edge(s) missing in edge_index' if missing else ''})")
