@@ -58,11 +58,13 @@ DUR = 1.5
 
 
 def make_store(tmp_path, shafts=("pinion", "gear"), nan_at=None, name="run", origin_ns=EPOCH_NS, drops=None,
-               empty=()):
+               empty=(), dur=None, acc_scale=None):
     """A store of the known motion; every channel stamped on the device clock ``origin_ns`` + t
     (a realistic epoch by default, as rig DAQs stamp). ``drops``: channel -> [(t0, t1) s, ...]
     windows whose samples / edges are lost (dropped blocks: the edge index keeps counting);
-    ``empty``: channels recorded with no sample at all."""
+    ``empty``: channels recorded with no sample at all; ``dur``: length (s, default DUR);
+    ``acc_scale``: callable(t) multiplying the accelerometer's signal (e.g. a step in amplitude)."""
+    DUR = globals()["DUR"] if dur is None else dur
     drops = drops or {}
 
     def lost(name, t_s):
@@ -89,7 +91,8 @@ def make_store(tmp_path, shafts=("pinion", "gear"), nan_at=None, name="run", ori
                                 {"lines_per_rev": 18000, "counter_clock_hz": 40e6, "shaft": s}))
     fs = 51200.0
     t = np.arange(int(DUR * fs)) / fs
-    v = m.loa(t) / G * 0.1 + np.random.default_rng(0).normal(0, 1e-4, t.size)   # 100 mV/g, 1 mV noise
+    v = (m.loa(t) * (1.0 if acc_scale is None else acc_scale(t)) / G * 0.1
+         + np.random.default_rng(0).normal(0, 1e-4, t.size))                    # 100 mV/g, 1 mV noise
     if nan_at is not None:
         v[nan_at:nan_at + 7] = np.nan
     tn = origin_ns + np.round(t * 1e9).astype(np.int64)

@@ -1090,8 +1090,8 @@ def derive_store(store_path: str | Path, *, unsteady: str = "error", progress: C
                 glo, ghi = g0 + lo_k / fs, g0 + (hi_k - 1) / fs
                 data = {}
                 for k, c in cursors.items():
-                    m = 4.0 / fs + 8 * preps[k].step
-                    data[k] = c.window(glo - m, ghi + m, pad=8)
+                    m = 4.0 / fs + 8 * preps[k].step          # the interpolants' support beyond the grid
+                    data[k] = c.window(glo - m, ghi + m, max(resample.GAP_FACTOR * preps[k].step, 1.0 / fs))
                 items.append((lo_k, hi_k, data))
             for r in ex.map(task, items):
                 out, bst = r

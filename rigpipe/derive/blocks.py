@@ -363,13 +363,22 @@ class Cursor:
         self.v = np.concatenate((self.v, v)) if self.v.size else v
         return True
 
-    def window(self, lo: float, hi: float, pad: int = 8) -> tuple[np.ndarray, np.ndarray]:
-        while not self.done and (self.t.size == 0 or int(np.searchsorted(self.t, hi, side="right")) + pad >= self.t.size):
+    def window(self, lo: float, hi: float, gap: float) -> tuple[np.ndarray, np.ndarray]:
+        """The rows with lo <= t <= hi, cut at the first step longer than ``gap`` outside [lo, hi]
+        (a block never reaches across a gap into another run)."""
+        while not self.done and (self.t.size == 0 or self.t[-1] <= hi):
             self._more()
-        a = max(int(np.searchsorted(self.t, lo, side="left")) - pad, 0)
-        b = min(int(np.searchsorted(self.t, hi, side="right")) + pad, self.t.size)
+        a = int(np.searchsorted(self.t, lo, side="left"))
+        b = int(np.searchsorted(self.t, hi, side="right"))
         if a > 0:                                   # drop what no later window needs
             self.t, self.v = self.t[a:], self.v[a:]
             b -= a
             a = 0
+        t = self.t[:b]
+        c = np.searchsorted(t, lo + (hi - lo) * 0.5)
+        big = np.flatnonzero(np.diff(t) > gap)
+        before = big[big < c]
+        after = big[big >= c]
+        a = int(before[-1]) + 1 if before.size else 0
+        b = int(after[0]) + 1 if after.size else b
         return self.t[a:b], self.v[a:b]
