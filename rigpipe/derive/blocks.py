@@ -350,24 +350,30 @@ class Cursor:
         self.state: dict = {}
         self.done = False
 
-    def _more(self) -> bool:
-        try:
-            a = next(self.it)
-        except StopIteration:
-            self.done = True
-            return False
-        t = self.prep.times(a)
-        v = self.prep.values(a, self.row, self.state)
-        self.row += t.size
-        self.t = np.concatenate((self.t, t))
-        self.v = np.concatenate((self.v, v)) if self.v.size else v
-        return True
+    def _more(self, hi: float) -> None:
+        ts, vs = [self.t], [self.v]
+        last = self.t[-1] if self.t.size else -math.inf
+        while last <= hi:
+            try:
+                a = next(self.it)
+            except StopIteration:
+                self.done = True
+                break
+            t = self.prep.times(a)
+            v = self.prep.values(a, self.row, self.state)
+            self.row += t.size
+            ts.append(t)
+            vs.append(v)
+            last = t[-1]
+        if len(ts) > 1:
+            self.t = np.concatenate(ts)
+            self.v = np.concatenate([x for x in vs if x.size])
 
     def window(self, lo: float, hi: float, gap: float) -> tuple[np.ndarray, np.ndarray]:
         """The rows with lo <= t <= hi, cut at the first step longer than ``gap`` outside [lo, hi]
         (a block never reaches across a gap into another run)."""
-        while not self.done and (self.t.size == 0 or self.t[-1] <= hi):
-            self._more()
+        if not self.done and (self.t.size == 0 or self.t[-1] <= hi):
+            self._more(hi)
         a = int(np.searchsorted(self.t, lo, side="left"))
         b = int(np.searchsorted(self.t, hi, side="right"))
         if a > 0:                                   # drop what no later window needs

@@ -99,6 +99,7 @@ class Welch:
         self.total = None
         self.count = 0
         self.f = None
+        self.win = None
 
     def feed(self, x: np.ndarray, new_segment: bool) -> None:
         if new_segment:
@@ -106,14 +107,35 @@ class Welch:
         b = np.concatenate((self.buf, np.asarray(x, dtype=np.float64))) if self.buf.size else np.asarray(x, np.float64)
         k = 0 if b.size < self.nper else 1 + (b.size - self.nper) // self.step
         if k:
-            L = (k - 1) * self.step + self.nper
-            f, p = signal.welch(b[:L], fs=self.fs, window=self.window, nperseg=self.nper, noverlap=self.nover,
-                                detrend="constant", scaling=self.scaling, average="mean")
-            self.f = f
-            self.total = p * k if self.total is None else self.total + p * k
+            p = self._sum(b, k)
+            self.total = p if self.total is None else self.total + p
             self.count += k
             b = b[k * self.step:]
         self.buf = b.copy()
+
+    def _sum(self, b: np.ndarray, k: int) -> np.ndarray:
+        """Sum of the k one-sided periodograms of the windows at 0, step, ... of ``b``: what
+        :func:`scipy.signal.welch` (detrend "constant", one-sided) averages, its scaling
+        (``spectrum``: 1/(Σw)², ``density``: 1/(fs·Σw²)), in frames of a few windows."""
+        if self.win is None:
+            self.win = signal.get_window(self.window, self.nper)
+            self.scale = (1.0 / self.win.sum() ** 2 if self.scaling == "spectrum"
+                          else 1.0 / (self.fs * (self.win * self.win).sum()))
+            self.f = np.fft.rfftfreq(self.nper, 1.0 / self.fs)
+        from numpy.lib.stride_tricks import sliding_window_view
+
+        frames = sliding_window_view(b[:(k - 1) * self.step + self.nper], self.nper)[::self.step]
+        out = np.zeros(self.nper // 2 + 1)
+        for i in range(0, k, 16):
+            fr = frames[i:i + 16]
+            X = np.fft.rfft((fr - fr.mean(axis=1, keepdims=True)) * self.win, axis=1)
+            out += (X.real ** 2 + X.imag ** 2).sum(axis=0)
+        out *= self.scale
+        if self.nper % 2:
+            out[1:] *= 2
+        else:
+            out[1:-1] *= 2
+        return out
 
     def result(self) -> tuple[np.ndarray, np.ndarray] | None:
         if not self.count:
@@ -177,16 +199,18 @@ class AngleDomain:
             li = i - base
             um, u1, u2 = u + 1.0, u - 1.0, u - 2.0
             wm, w0, w1, w2 = -u * u1 * u2 / 6.0, um * u1 * u2 / 2.0, -um * u * u2 / 2.0, um * u * u1 / 6.0
+            c0 = self.c_ang.size - c                     # 0: the carries are as long as c
             for name, x in xs.items():
-                xx = np.concatenate((self.c_x.get(name, np.zeros(0)), np.asarray(x, np.float64)))
-                out[name] = xx[li - 1] * wm + xx[li] * w0 + xx[li + 1] * w1 + xx[li + 2] * w2
+                cx = self.c_x.get(name, np.zeros(0))
+                xx = np.concatenate((cx, np.asarray(x, np.float64))) if cx.size else np.asarray(x, np.float64)
+                out[name] = xx[li - 1 + c0] * wm + xx[li + c0] * w0 + xx[li + 1 + c0] * w1 + xx[li + 2 + c0] * w2
             out["_k"] = np.arange(self.k, self.k + theta.size)
             self.k += theta.size
         keep = min(self.CARRY + 1, ang.size)
         self.c_ang = ang[-keep:].copy()
         for name, x in xs.items():
-            xx = np.concatenate((self.c_x.get(name, np.zeros(0)), np.asarray(x, np.float64)))
-            self.c_x[name] = xx[-keep:].copy()
+            x = np.asarray(x, np.float64)
+            self.c_x[name] = (np.concatenate((self.c_x.get(name, np.zeros(0)), x)) if x.size < keep else x)[-keep:].copy()
         self.off += angle.size
         return out
 
@@ -235,6 +259,7 @@ class Trends:
         for sp in ("pinion_speed_rpm", "gear_speed_rpm"):
             if sp in chunk:
                 cols[sp] = np.bincount(rel, weights=chunk[sp], minlength=nb)
+        cs = {k: (np.cos(k * phase), np.sin(k * phase)) for k in self.h}
         for name in self.signals:
             if name not in chunk:
                 continue
@@ -243,10 +268,10 @@ class Trends:
             d = x - c
             cols[f"{name}:s1"] = np.bincount(rel, weights=d, minlength=nb)
             cols[f"{name}:s2"] = np.bincount(rel, weights=d * d, minlength=nb)
-            for k in self.h:
-                wx = w * x
-                cols[f"{name}:c{k}"] = np.bincount(rel, weights=wx * np.cos(k * phase), minlength=nb)
-                cols[f"{name}:s{k}"] = np.bincount(rel, weights=wx * np.sin(k * phase), minlength=nb)
+            wx = w * x
+            for k, (co, si) in cs.items():
+                cols[f"{name}:c{k}"] = np.bincount(rel, weights=wx * co, minlength=nb)
+                cols[f"{name}:s{k}"] = np.bincount(rel, weights=wx * si, minlength=nb)
         for j in np.flatnonzero(cnt):
             row = self.acc.get(i0 + int(j))
             vals = {k: float(v[j]) for k, v in cols.items()}
