@@ -57,7 +57,7 @@ def resolve_rig(reader, rig: str | Path | Rig | None) -> Rig:
 def ingest(path: str | Path, rig: str | Path | Rig | None = None, out: str | Path | None = None,
            force: bool = False, salvage: bool = False, quiet: bool = True,
            progress: Callable[[str, int, int], None] | None = None, time_source: str | None = None,
-           derive: bool = True) -> Store:
+           derive: bool = True, workers: int | None = 1, scheduler: str | None = None) -> Store:
     """Ingest a recording into a channel store and return it.
 
     Parameters
@@ -75,6 +75,7 @@ def ingest(path: str | Path, rig: str | Path | Rig | None = None, out: str | Pat
     time_source : ``header`` | ``log`` | ``publish`` for ROS 2 messages (default: the rig's
         ``[recording] time_source``, else ``header``)
     derive : run the post-ingest stage (derive) when it is available
+    workers, scheduler : where derive runs its blocks (:func:`rigpipe.derive.derive_store`)
 
     Returns
     -------
@@ -105,7 +106,7 @@ def ingest(path: str | Path, rig: str | Path | Rig | None = None, out: str | Pat
             else:
                 store = _decode_and_store(reader, path, rig_obj, out_path, force, salvage, quiet, progress)
             if derive:
-                _post_ingest(store, quiet=quiet, progress=progress)
+                _post_ingest(store, quiet=quiet, progress=progress, workers=workers, scheduler=scheduler)
     except BaseException:
         remove_created(created)
         raise
@@ -158,7 +159,8 @@ def _up_to_date(st: Store, sha: str, rig: Rig) -> bool:
             and m.get("rigpipe_version") == rigpipe.__version__)
 
 
-def _post_ingest(store: Store, quiet: bool = True, progress: Callable[[str, int, int], None] | None = None):
+def _post_ingest(store: Store, quiet: bool = True, progress: Callable[[str, int, int], None] | None = None,
+                 workers: int | None = 1, scheduler: str | None = None):
     """The stages ``rigpipe ingest`` runs after writing the store: derive + ``recording.rrd``,
     each only when the store has not completed it (a rerun after a kill or a full disk
     completes what is missing; a derive made by ``rigpipe derive`` with other settings is kept).
@@ -186,7 +188,7 @@ def _post_ingest(store: Store, quiet: bool = True, progress: Callable[[str, int,
             from rigpipe.derive import derive_store
 
             try:
-                res = derive_store(store.path, unsteady="bin", fit_to_sources=True,
+                res = derive_store(store.path, unsteady="bin", fit_to_sources=True, workers=workers, scheduler=scheduler,
                                    progress=None if progress is None else (lambda s: progress(f"derive:{s}", 0, 0)))
             except InputError as exc:
                 if getattr(exc, "retry", False):

@@ -48,6 +48,10 @@ def compare_cmd(
                                        help="Simulate the card's own gear pair even when it differs from the recording's."),
     rig: Optional[Path] = typer.Option(None, "--rig", help="Rig description, when the recording does not carry one."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress and no table; errors only."),
+    start_s: Optional[float] = typer.Option(None, "--from", metavar="S", help="Compare only the measured part "
+                                            "from this time, s since the recording start (derived over the range)."),
+    stop_s: Optional[float] = typer.Option(None, "--to", metavar="S", help="... up to this time, s since the "
+                                           "recording start."),
 ) -> None:
     from rigpipe.cli.console import Steps, out_console
     from rigpipe.compare.run import compare
@@ -55,7 +59,7 @@ def compare_cmd(
     with Steps(enabled=not (quiet or as_json)) as steps:
         steps.step("compare", total=1.0, unit="%")
         c = compare(rec_or_store, model, baseline=baseline, out=out, use_card_pair=use_card_pair,
-                    spawn=spawn, rig=rig,
+                    spawn=spawn, rig=rig, start_s=start_s, stop_s=stop_s,
                     progress=(lambda frac, what: steps.update(frac, 1.0, what)) if steps.enabled else None)
     if as_json:
         sys.stdout.write(json.dumps(c.to_dict(), allow_nan=False) + "\n")

@@ -32,6 +32,13 @@ Examples:
   rigpipe derive run.rigpipe --json | jq .signals.loa_acceleration_m_s2.rms
 
   rigpipe derive run.rigpipe --spawn                  # open the Rerun viewer
+
+  rigpipe derive long.rigpipe --from 600 --to 900     # only 10-15 min after the start
+
+  rigpipe derive long.rigpipe --workers 2             # blocks on two local processes
+
+Long records are derived block by block (memory does not grow with the length): see
+docs/block-derive.md. trends.parquet holds the metrics over time (one row per second).
 """
 
 
@@ -48,6 +55,19 @@ def derive_cmd(
     no_graduation: bool = typer.Option(False, "--no-graduation-correction", help="Do not correct encoder line errors."),
     unsteady: str = typer.Option("error", "--unsteady", help="error (default) or bin: speed-binned metrics for run-ups."),
     reduced: bool = typer.Option(False, "--reduced", help="Encoders too slow for the mesh: speeds, TE, LOA below 0.8 x their Nyquist."),
+    start_s: Optional[float] = typer.Option(
+        None, "--from", help="Analyse from this time, s since the recording start (e.g. after the run-in).",
+        metavar="S"),
+    stop_s: Optional[float] = typer.Option(
+        None, "--to", help="Analyse up to this time, s since the recording start.", metavar="S"),
+    workers: Optional[int] = typer.Option(
+        None, "--workers", min=1, help="Processes for the blocks of a long record (default: one per core; "
+        "1: in this process)."),
+    scheduler: Optional[str] = typer.Option(
+        None, "--scheduler", help="Run the blocks on a dask cluster instead (scheduler address, "
+        "e.g. tcp://host:8786).", metavar="ADDR"),
+    trend_s: Optional[float] = typer.Option(
+        None, "--trend-interval", help="Length of one row of trends.parquet, s (default 1).", metavar="S"),
     spawn: bool = typer.Option(False, "--spawn", help="Open the Rerun viewer on recording.rrd."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Print nothing."),
     as_json: bool = typer.Option(False, "--json", help="Print metrics.json as one JSON object."),
@@ -60,13 +80,14 @@ def derive_cmd(
         prepare_output(store / "derived.parquet")
     settings = dict(harmonics=harmonics, cutoff_hz=cutoff_hz, rate_hz=rate_hz, method=method,
                     resolution_hz=resolution_hz, graduation_correction=False if no_graduation else None,
-                    reduced=True if reduced else None)
+                    reduced=True if reduced else None, trend_interval_s=trend_s)
     with Steps(enabled=not (quiet or as_json)) as steps:
         steps.step(LOADING)  # seconds on a cold start (scipy.signal, rerun): see rigpipe.cli
         from rigpipe.derive import _finite, derive_store, gap_line
         from rigpipe.viz.rerun_log import write_recording
 
         res = derive_store(store, unsteady=unsteady, progress=steps.callback("deriving: ") if steps.enabled else None,
+                           start_s=start_s, stop_s=stop_s, workers=default_workers(workers), scheduler=scheduler,
                            **settings)
         steps.step("writing recording.rrd")
         write_recording(store, res, spawn=spawn)
@@ -99,6 +120,14 @@ def derive_cmd(
     for n in res.notes:
         if n != gl:
             err.print(f"[dim]note[/] {n}", soft_wrap=True)
+
+
+def default_workers(workers: int | None) -> int:
+    """``--workers`` or the default: one process per core, at most 2 (derive's blocks are
+    memory-heavy; two keep a laptop responsive); 1 on a one-core machine."""
+    import os
+
+    return int(workers) if workers else max(1, min(2, os.cpu_count() or 1))
 
 
 def register(app: typer.Typer) -> None:

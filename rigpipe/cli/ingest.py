@@ -60,14 +60,19 @@ def ingest_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object (store path, channels, warnings)."),
     spawn: bool = typer.Option(False, "--spawn", help="Open the Rerun viewer on the store's recording.rrd "
                                "(written by the derive step)."),
+    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="Processes for derive's blocks "
+                                          "(default: one per core, at most 2; 1: in this process)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDR", help="Run derive's blocks on a "
+                                            "dask cluster (scheduler address, e.g. tcp://host:8786)."),
 ) -> None:
     from rigpipe.cli.console import Steps
+    from rigpipe.cli.derive import default_workers
     from rigpipe.ingest_api import ingest
 
     with Steps(enabled=not (quiet or as_json)) as steps:
         store = ingest(recording, rig=rig, out=out, force=force, salvage=salvage, quiet=quiet or as_json,
                        progress=ingest_progress(steps, recording, derive) if steps.enabled else None,
-                       time_source=time, derive=derive)
+                       time_source=time, derive=derive, workers=default_workers(workers), scheduler=scheduler)
     if spawn:
         from rigpipe.errors import InputError
         from rigpipe.viz import rerun_log

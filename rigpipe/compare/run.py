@@ -129,8 +129,11 @@ def recording_times(manifest: dict, window: tuple[float, float]) -> dict:
     return out
 
 
-def open_store(rec_or_store: str | Path, rig=None, progress: Callable[[str], None] | None = None):
-    """A derived :class:`rigpipe.store.Store` for a recording file (ingested, idempotently) or a store folder."""
+def open_store(rec_or_store: str | Path, rig=None, progress: Callable[[str], None] | None = None,
+               start_s: float | None = None, stop_s: float | None = None):
+    """A derived :class:`rigpipe.store.Store` for a recording file (ingested, idempotently) or a store folder.
+    ``start_s``/``stop_s`` (s since the recording start): derived over that range only (derive again
+    when the store's derive covers another range; the manifest's ``derived.time_range`` says which)."""
     from rigpipe.store import Store
 
     p = Path(rec_or_store)
@@ -144,12 +147,15 @@ def open_store(rec_or_store: str | Path, rig=None, progress: Callable[[str], Non
         if progress:
             progress(f"ingest {p.name}")
         st = ingest(p, rig=rig, quiet=True)
-    if "processing_chain" not in st.manifest:
+    want = None if start_s is None and stop_s is None else {"from_s": start_s, "to_s": stop_s}
+    have = (st.manifest.get("derived") or {}).get("time_range")
+    have = None if not have else {"from_s": have.get("from_s"), "to_s": have.get("to_s")}
+    if "processing_chain" not in st.manifest or want != have:
         from rigpipe.derive import derive_store
 
         if progress:
             progress(f"derive {st.path.name}")
-        derive_store(st.path, unsteady="bin")
+        derive_store(st.path, unsteady="bin", start_s=start_s, stop_s=stop_s)
         st = Store.open(st.path)
     return st
 
@@ -474,7 +480,8 @@ def compare_one(store, card, *, use_card_pair: bool = False, progress: Callable[
 # --------------------------------------------------------------------------- the whole job
 def compare(rec_or_store, model, baseline=None, out=None, use_card_pair: bool = False, *, spawn: bool = False,
             rig=None, write: bool = True, progress: Callable[[float, str], None] | None = None,
-            max_speed_spread: float | None = None) -> Comparison:
+            max_speed_spread: float | None = None, start_s: float | None = None,
+            stop_s: float | None = None) -> Comparison:
     """Compare a recording (or store) with a model card; optionally the effect of a change.
 
     Parameters
@@ -491,6 +498,8 @@ def compare(rec_or_store, model, baseline=None, out=None, use_card_pair: bool = 
     progress : callable(fraction, what)
     max_speed_spread : limit on (max − min)/mean of the segment speeds (default twice
         the chain's ``max_speed_variation``, which is a ± fraction)
+    start_s, stop_s : compare only the measured part in this range, s since the recording start
+        (the recording is derived over it; the baseline is used whole)
 
     Returns
     -------
@@ -508,7 +517,7 @@ def compare(rec_or_store, model, baseline=None, out=None, use_card_pair: bool = 
     say = progress or (lambda f, w: None)
     card = load_card(model) if isinstance(model, (str, Path)) else model
     say(0.02, "store")
-    st = open_store(rec_or_store, rig=rig, progress=lambda w: say(0.05, w))
+    st = open_store(rec_or_store, rig=rig, progress=lambda w: say(0.05, w), start_s=start_s, stop_s=stop_s)
 
     def sub(lo, hi):
         return lambda f, w: say(lo + (hi - lo) * f, w)
