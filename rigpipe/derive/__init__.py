@@ -567,10 +567,10 @@ def _finish(ch, want, teeth, fs, unsteady, chunks, lens, seg_angles, speed_range
             dz = chunk["axial_displacement_m"] - model["static"]
             s = parts["axial_short_m"]
             lg = parts.get("axial_long_m")
-            ax2["short"] += float(np.dot(s, s))
-            ax2["long"] += float(np.dot(lg, lg)) if lg is not None else 0.0
+            ax2["short"] += float((s * s).sum())
+            ax2["long"] += float((lg * lg).sum()) if lg is not None else 0.0
             r = dz - (lg if lg is not None else s)
-            ax2["resid"] += float(np.dot(r, r))
+            ax2["resid"] += float((r * r).sum())
             ax2["n"] += s.size
         if new:
             seg_first = float(chunk["time_s"][0])

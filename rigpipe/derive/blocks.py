@@ -27,8 +27,8 @@ from rigpipe.errors import InputError
 from rigpipe.signal import encoder as enc
 from rigpipe.signal import loa, resample
 
-#: rows per Parquet batch of the scans and cursors
-BATCH = 1 << 18
+#: rows per Parquet batch of the scans and cursors (memory: a few batches per channel)
+BATCH = 1 << 20
 #: an angle checkpoint every this many edges / samples (speed and speed range from the scan)
 CHECK_EVERY = 4096
 
@@ -36,7 +36,7 @@ CHECK_EVERY = 4096
 def _pf(store, name):
     import pyarrow.parquet as pq
 
-    return pq.ParquetFile(store.path / store._entry(name)["file"], buffer_size=1 << 20, pre_buffer=False)
+    return pq.ParquetFile(store.path / store._entry(name)["file"])
 
 
 def _batches(store, name, columns):

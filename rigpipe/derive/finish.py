@@ -57,7 +57,7 @@ class Moments:
         mb = float(x.mean())
         d = x - mb
         d2 = d * d
-        b2, b3, b4 = float(d2.sum()), float(np.dot(d2, d)), float(np.dot(d2, d2))
+        b2, b3, b4 = float(d2.sum()), float((d2 * d).sum()), float((d2 * d2).sum())   # no BLAS threads
         self.lo, self.hi = min(self.lo, float(x.min())), max(self.hi, float(x.max()))
         na = self.n
         if na == 0:
