@@ -227,7 +227,7 @@ def test_peak_memory_does_not_grow_with_length(tmp_path):
                            text=True, env=env, timeout=600)
         assert r.returncode == 0, r.stderr[-2000:]
         rss[sec] = json.loads(r.stdout.strip().splitlines()[-1])["rss_kb"]
-    # 4x the record: the whole-record derive grew ~linearly (the 32 s record's arrays alone are
-    # ~4x the 8 s one's); bounded memory: within 25 % (import baseline ~200 MB, blocks of 0.5 s)
+    # 4x the record: the whole-record derive grew 2.09x here (355 -> 741 MB); blocks of 0.5 s
+    # and 256 k-row Parquet batches: 358 -> 337 MB (0.94x). Bound: within 25 %.
     print("peak RSS kB", rss, "ratio", rss[32] / rss[8])
     assert rss[32] < 1.25 * rss[8], rss

@@ -1072,38 +1072,42 @@ def derive_store(store_path: str | Path, *, unsteady: str = "error", progress: C
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from rigpipe.fsutil import temp_prefix
     import tempfile
 
+    from rigpipe.fsutil import output_errors, temp_prefix
+
     tmp_dir = st.path
-    fd, tmp1 = tempfile.mkstemp(prefix=temp_prefix("derived.parquet") + "pass1-", suffix=".parquet", dir=tmp_dir)
-    os.close(fd)
-    tmps = [Path(tmp1)]
+    tmps: list[Path] = []              # one temporary file per block (removed as the finish pass reads it)
+    n_rows_est = sum(b1 - b0 for _, b0, b1 in plan)
+    def disk():                        # a full disk: one line naming the space needed
+        return output_errors(st.file("derived.parquet"), 8 * 20 * n_rows_est)
+
     try:
-        writer = None
         stats = []
         axb = AxialBins((zp, zg)) if has_axial and angles else None
-        for w0 in range(0, len(plan), wave):
-            items = []
-            for si, b0, b1 in plan[w0:w0 + wave]:
-                lo_k, hi_k = b0 - n_trim, b1 + n_trim           # the block's grid: lattice lo_k .. hi_k - 1
-                glo, ghi = g0 + lo_k / fs, g0 + (hi_k - 1) / fs
-                data = {}
-                for k, c in cursors.items():
-                    m = 4.0 / fs + 8 * preps[k].step          # the interpolants' support beyond the grid
-                    data[k] = c.window(glo - m, ghi + m, max(resample.GAP_FACTOR * preps[k].step, 1.0 / fs))
-                items.append((lo_k, hi_k, data))
-            for r in ex.map(task, items):
-                out, bst = r
-                if axb is not None:
-                    axb.merge(bst.pop("axial"))
-                stats.append(bst)
-                tab = pa.table(out)
-                if writer is None:
-                    writer = pq.ParquetWriter(tmp1, tab.schema, compression=None, use_dictionary=False)
-                writer.write_table(tab)
-            say(f"blocks {min(w0 + wave, len(plan))}/{len(plan)}")
-        writer.close()
+        with disk():
+            for w0 in range(0, len(plan), wave):
+                items = []
+                for si, b0, b1 in plan[w0:w0 + wave]:
+                    lo_k, hi_k = b0 - n_trim, b1 + n_trim           # the block's grid: lattice lo_k .. hi_k - 1
+                    glo, ghi = g0 + lo_k / fs, g0 + (hi_k - 1) / fs
+                    data = {}
+                    for k, c in cursors.items():
+                        m = 4.0 / fs + 8 * preps[k].step          # the interpolants' support beyond the grid
+                        data[k] = c.window(glo - m, ghi + m, max(resample.GAP_FACTOR * preps[k].step, 1.0 / fs))
+                    items.append((lo_k, hi_k, data))
+                for r in ex.map(task, items):
+                    out, bst = r
+                    if axb is not None:
+                        axb.merge(bst.pop("axial"))
+                    stats.append(bst)
+                    fd, name = tempfile.mkstemp(prefix=temp_prefix("derived.parquet") + f"block{len(tmps)}-",
+                                                suffix=".parquet", dir=tmp_dir)
+                    os.close(fd)
+                    tmps.append(Path(name))
+                    pq.write_table(pa.table(out), name, compression=None, use_dictionary=False,
+                                   write_statistics=False)
+                say(f"blocks {min(w0 + wave, len(plan))}/{len(plan)}")
     except BaseException:
         for p in tmps:
             p.unlink(missing_ok=True)
@@ -1146,18 +1150,18 @@ def derive_store(store_path: str | Path, *, unsteady: str = "error", progress: C
         w2["w"].write_table(tab.replace_schema_metadata(md))
 
     def chunks():
-        pf = pq.ParquetFile(tmp1)
-        for g in range(pf.metadata.num_row_groups):
-            t_ = pf.read_row_group(g)
+        for p in list(tmps[:-1]):              # the block files (the last entry is the output)
+            t_ = pq.read_table(p)
+            p.unlink()
             yield {c: t_.column(c).to_numpy() for c in t_.column_names}
 
     try:
-        fin = _finish(ch, OUTPUTS, (zp, zg), fs, unsteady, chunks(), lens, seg_angles, speed_range, ref_shaft, encs,
-                      rb, te_mean, first, axb, nd, notes, float(g0 + plan[0][1] / fs), sink=sink, keep=keep,
-                      marks=marks)
-        if w2["w"] is not None:
-            w2["w"].close()
-        Path(tmp1).unlink(missing_ok=True)
+        with disk():
+            fin = _finish(ch, OUTPUTS, (zp, zg), fs, unsteady, chunks(), lens, seg_angles, speed_range, ref_shaft, encs,
+                          rb, te_mean, first, axb, nd, notes, float(g0 + plan[0][1] / fs), sink=sink, keep=keep,
+                          marks=marks)
+            if w2["w"] is not None:
+                w2["w"].close()
         trends = fin.pop("trends")
         from rigpipe.derive.finish import add_scalar_means, trends_summary
 

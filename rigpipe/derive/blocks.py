@@ -28,7 +28,7 @@ from rigpipe.signal import encoder as enc
 from rigpipe.signal import loa, resample
 
 #: rows per Parquet batch of the scans and cursors (memory: a few batches per channel)
-BATCH = 1 << 20
+BATCH = 1 << 18
 #: an angle checkpoint every this many edges / samples (speed and speed range from the scan)
 CHECK_EVERY = 4096
 
@@ -240,7 +240,10 @@ def scan(store, prep: Prep, *, teeth: int | None = None, chain=None, notes: list
             a_first = a_first or (float(t[0]), float(v[0]))
         if last_t is None:
             prep.t_first = float(t[0])
-        big = np.flatnonzero(d > 1e-300)                          # candidates; the threshold needs the step
+        # gap candidates (the threshold needs the whole record's step): longer than 1.5 × the nominal
+        # step, or than 0.75 × this batch's median step (generous; filtered below)
+        cand = 1.0 / float(prep.nominal_hz) if prep.nominal_hz else 0.5 * float(np.median(d)) if d.size else 0.0
+        big = np.flatnonzero(d > resample.GAP_FACTOR * cand)
         steps.append((seq[:-1][big], d[big]))
         last_t = float(t[-1])
         row += t.size
