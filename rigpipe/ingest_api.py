@@ -210,7 +210,8 @@ def _post_ingest(store: Store, quiet: bool = True, progress: Callable[[str, int,
 
             if progress is not None:
                 progress("rerun", 0, 0)
-            write_recording(store.path, res)
+            # a long record's result holds no signals (block derive): the recording reads them from the store
+            write_recording(store.path, res if res is not None and res.signals else None)
         store.manifest = Store.open(store.path).manifest
     if not quiet and res is not None and (res.metrics.get("gaps") or {}).get("count"):
         from rigpipe.derive import gap_line

@@ -90,7 +90,7 @@ def derive_cmd(
                            start_s=start_s, stop_s=stop_s, workers=default_workers(workers), scheduler=scheduler,
                            **settings)
         steps.step("writing recording.rrd")
-        write_recording(store, res, spawn=spawn)
+        write_recording(store, res if res.signals else None, spawn=spawn)   # long records: from the disk
     if as_json:
         print(json.dumps(_finite(res.metrics), default=str, allow_nan=False))
         return
