@@ -3,11 +3,9 @@
 Every whole-record quantity of :func:`rigpipe.derive.apply_chain` is computed here from
 accumulators fed chunk by chunk, in time order, so memory does not grow with the record:
 
-- summary moments (mean, RMS of the fluctuation, kurtosis, crest factor, peak-to-peak) by the
-  pairwise update of central moments (T. F. Chan, G. H. Golub, R. J. LeVeque, "Updating formulae
-  and a pairwise algorithm for computing sample variances", Stanford CS-79-773, 1979; the third
-  and fourth moments: P. Pébay, "Formulas for robust, one-pass parallel computation of
-  covariances and arbitrary-order statistical moments", Sandia SAND2008-6212, 2008, eq. (3.1));
+- summary moments (mean, RMS of the fluctuation, kurtosis, crest factor, peak-to-peak) and the
+  speed-binned RMS: :class:`rigpipe.signal.accumulate.Moments` / ``SpeedBinnedRMS`` (pairwise update
+  of central moments: Chan, Golub & LeVeque 1979; Pébay, Sandia SAND2008-6212, 2008);
 - Welch averages (amplitude spectrum, PSD, order spectrum): the windows of each contiguous
   segment at the same positions as over the whole segment (a carry buffer holds the samples of
   the windows not yet complete), summed, divided by their number at the end — Welch's average
@@ -33,56 +31,7 @@ from scipy import signal
 
 from rigpipe.errors import InputError
 from rigpipe.signal import noise, spectra
-
-
-# --------------------------------------------------------------------------- moments
-class Moments:
-    """Count, mean, central moments M2..M4, min and max of a stream of values (module docstring)."""
-
-    def __init__(self, name: str = "signal"):
-        self.name = name
-        self.n = 0
-        self.mean = 0.0
-        self.m2 = self.m3 = self.m4 = 0.0
-        self.lo = math.inf
-        self.hi = -math.inf
-
-    def add(self, x: np.ndarray) -> None:
-        x = np.asarray(x, dtype=np.float64)
-        if x.size == 0:
-            return
-        if not np.all(np.isfinite(x)):
-            raise InputError(f"{self.name}: {int(np.sum(~np.isfinite(x)))} non-finite value(s)")
-        nb = x.size
-        mb = float(x.mean())
-        d = x - mb
-        d2 = d * d
-        b2, b3, b4 = float(d2.sum()), float((d2 * d).sum()), float((d2 * d2).sum())   # no BLAS threads
-        self.lo, self.hi = min(self.lo, float(x.min())), max(self.hi, float(x.max()))
-        na = self.n
-        if na == 0:
-            self.n, self.mean, self.m2, self.m3, self.m4 = nb, mb, b2, b3, b4
-            return
-        n = na + nb
-        dl = mb - self.mean
-        a2, a3 = self.m2, self.m3
-        self.m4 = (self.m4 + b4 + dl ** 4 * na * nb * (na * na - na * nb + nb * nb) / n ** 3
-                   + 6 * dl * dl * (na * na * b2 + nb * nb * a2) / n ** 2 + 4 * dl * (na * b3 - nb * a3) / n)
-        self.m3 = a3 + b3 + dl ** 3 * na * nb * (na - nb) / n ** 2 + 3 * dl * (na * b2 - nb * a2) / n
-        self.m2 = a2 + b2 + dl * dl * na * nb / n
-        self.mean += dl * nb / n
-        self.n = n
-
-    def summary(self) -> dict:
-        """The keys of :func:`rigpipe.signal.metrics.summary` (same conventions)."""
-        if self.n == 0:
-            raise InputError(f"{self.name}: empty signal")
-        s2 = self.m2 / self.n
-        r = math.sqrt(s2)
-        peak = max(abs(self.hi - self.mean), abs(self.lo - self.mean))
-        return {"mean": self.mean, "rms": r, "std": r, "peak_to_peak": self.hi - self.lo,
-                "kurtosis": (self.m4 / self.n) / s2 ** 2 if s2 > 0 else float("nan"),
-                "crest_factor": peak / r if r > 0 else float("nan"), "n": int(self.n)}
+from rigpipe.signal.accumulate import Moments, SpeedBinnedRMS, speed_bin_edges   # the shared accumulators
 
 
 # --------------------------------------------------------------------------- Welch
@@ -392,9 +341,8 @@ class Finisher:
                 self.order_nper[s] = exc
         self.edges = None
         if speed_range is not None and ref is not None:
-            self.edges = np.histogram_bin_edges(np.asarray(speed_range, dtype=np.float64), bins=ch.speed_bins)
-        self.bins: dict[str, list[np.ndarray]] = {}
-        self.bshift: dict[str, float] = {}
+            self.edges = speed_bin_edges(ch.speed_bins, *speed_range)
+        self.bins: dict[str, SpeedBinnedRMS] = {}
         # stationarity: the one-revolution moving average of the reference speed within each segment
         self.win = max(int(round(fs / ch.shaft_hz[ref])), 1) if ref else 1
         self.slow_lo, self.slow_hi, self.slow_sum, self.slow_n = math.inf, -math.inf, 0.0, 0
@@ -416,7 +364,7 @@ class Finisher:
             self.names = [k for k in chunk if k.endswith(("_m", "_m_s2")) and k != "time_s"]
             self.trends.signals = list(self.names)
             for n in self.names:
-                self.mom[n] = Moments(n)
+                self.mom[n] = Moments(name=n)
         if new_segment:
             self._start_segment(chunk)
         ch = self.ch
@@ -449,18 +397,7 @@ class Finisher:
             self._slow(chunk[f"{self.ref}_speed_rpm"], last)
 
     def _bins(self, name, x, speed):
-        e = self.edges
-        k = np.clip(np.searchsorted(e, speed, side="right") - 1, 0, e.size - 2)
-        nb = e.size - 1
-        c = self.bshift.setdefault(name, float(x[0]))
-        d = x - c
-        parts = [np.bincount(k, minlength=nb).astype(np.float64), np.bincount(k, weights=d, minlength=nb),
-                 np.bincount(k, weights=d * d, minlength=nb)]
-        if name in self.bins:
-            for a, b in zip(self.bins[name], parts):
-                a += b
-        else:
-            self.bins[name] = parts
+        self.bins.setdefault(name, SpeedBinnedRMS(self.edges, name=name)).add(x, speed)
 
     def _slow(self, sp, last):
         self.sp_sum += float(sp.sum())
@@ -496,7 +433,7 @@ class Finisher:
         ch = self.ch
         frames, sig_metrics = [], {}
         for name in self.names or []:
-            m = self.mom[name].summary()
+            m = self.mom[name].result()
             m["unit"] = "m" if name.endswith("_m") else "m/s^2"
             if stationary and "amplitude" in self.want:
                 if self.nper_err is not None:
@@ -540,14 +477,7 @@ class Finisher:
                 except InputError as exc:
                     nd[f"{name} order/TSA ({s})"] = str(exc)
             if not stationary and self.edges is not None:
-                n, s1, s2 = self.bins[name]
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    m1 = s1 / n
-                    r = np.sqrt(np.maximum(s2 / n - m1 * m1, 0.0))
-                    m["speed_binned_rms"] = {"speed_lo": self.edges[:-1].tolist(), "speed_hi": self.edges[1:].tolist(),
-                                             "mean": np.where(n > 0, m1 + self.bshift[name], np.nan).tolist(),
-                                             "rms": np.where(n > 0, r, np.nan).tolist(),
-                                             "count": n.astype(np.int64).tolist()}
+                m["speed_binned_rms"] = {k: v.tolist() for k, v in self.bins[name].result().items()}
             sig_metrics[name] = m
         return sig_metrics, frames
 
