@@ -35,7 +35,6 @@ import numpy as np
 
 from rigpipe.errors import InputError
 from rigpipe.signal import differentiate as dif
-from rigpipe.signal import encoder as enc
 from rigpipe.signal import loa, metrics as met, noise, resample, spectra
 from rigpipe.signal import scalars as _scalars
 
