@@ -61,7 +61,7 @@ def derive_cmd(
     stop_s: Optional[float] = typer.Option(
         None, "--to", help="Analyse up to this time, s since the recording start.", metavar="S"),
     workers: Optional[int] = typer.Option(
-        None, "--workers", min=1, help="Processes for the blocks of a long record (default: one per core; "
+        None, "--workers", min=1, help="Processes for the blocks of a long record (default: one per core, at most 2; "
         "1: in this process)."),
     scheduler: Optional[str] = typer.Option(
         None, "--scheduler", help="Run the blocks on a dask cluster instead (scheduler address, "
