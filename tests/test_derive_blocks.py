@@ -91,6 +91,17 @@ def test_te_and_loa_still_match_the_known_motion(pair):
     assert float(np.sqrt(np.mean((loa - m.loa(t)) ** 2))) < 0.02 * float(np.sqrt(np.mean(m.loa(t) ** 2)))
 
 
+def test_encoder_without_edge_index_across_the_gap(tmp_path):
+    # the lines missing in the dropped block are estimated from the edge spacing in the scan, so
+    # every block numbers the edges the same way: uneven blocks equal one block, also here
+    st2, _ = make_store(tmp_path, dur=1.9, drops=DROPS, no_index=("enc_pinion",))
+    a = derive_store(st2.path, write=False, block_s=1000.0)
+    b = derive_store(st2.path, write=False, block_s=[0.11, 0.29, 0.053])
+    assert any("no edge_index" in n for n in b.notes) and a.metrics["gaps"]["count"] == 1
+    for k, v in a.signals.items():
+        assert float(np.max(np.abs(b.signals[k] - v))) <= 1e-9 * float(np.max(np.abs(v))), k
+
+
 def test_workers_two_equals_one(pair):
     st, _, _, many = pair
     two = derive_store(st.path, write=False, block_s=[0.11, 0.29, 0.053], workers=2)

@@ -58,12 +58,13 @@ DUR = 1.5
 
 
 def make_store(tmp_path, shafts=("pinion", "gear"), nan_at=None, name="run", origin_ns=EPOCH_NS, drops=None,
-               empty=(), dur=None, acc_scale=None):
+               empty=(), dur=None, acc_scale=None, no_index=()):
     """A store of the known motion; every channel stamped on the device clock ``origin_ns`` + t
     (a realistic epoch by default, as rig DAQs stamp). ``drops``: channel -> [(t0, t1) s, ...]
     windows whose samples / edges are lost (dropped blocks: the edge index keeps counting);
     ``empty``: channels recorded with no sample at all; ``dur``: length (s, default DUR);
-    ``acc_scale``: callable(t) multiplying the accelerometer's signal (e.g. a step in amplitude)."""
+    ``acc_scale``: callable(t) multiplying the accelerometer's signal (e.g. a step in amplitude);
+    ``no_index``: encoder channels recorded without an edge_index column."""
     DUR = globals()["DUR"] if dur is None else dur
     drops = drops or {}
 
@@ -86,7 +87,8 @@ def make_store(tmp_path, shafts=("pinion", "gear"), nan_at=None, name="run", ori
         tick, j = E[s]
         k = lost(f"enc_{s}", tick * 25e-9)
         tick, j = tick[k], j[k]
-        chans.append(RawChannel(f"enc_{s}", "encoder_edges", origin_ns + tick * 25, {"tick": tick, "edge_index": j},
+        cols = {"tick": tick} if f"enc_{s}" in no_index else {"tick": tick, "edge_index": j}
+        chans.append(RawChannel(f"enc_{s}", "encoder_edges", origin_ns + tick * 25, cols,
                                 "count",
                                 {"lines_per_rev": 18000, "counter_clock_hz": 40e6, "shaft": s}))
     fs = 51200.0

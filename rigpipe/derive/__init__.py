@@ -502,7 +502,13 @@ def _angle_on_grid(t, x, r, ref, g, interpolation: str) -> np.ndarray:
         raise InputError(f"angle: grid {g[0]:.6g}..{g[-1]:.6g} s runs outside the data {t[0]:.6g}..{t[-1]:.6g} s")
     rate = (g.size - 1) / (g[-1] - g[0]) if g.size > 1 else 1.0
     q = max(1, int(math.ceil(resample.source_rate(t) / rate - 1e-9)))
-    return resample._pchip_blocks(t, x, r, ref[0], g, rate, q)
+    # the residual less its chord (Hermite interpolation reproduces a linear function, so this is
+    # exact; it keeps the cell integrals small, whose rounding would otherwise scale with the
+    # residual's offset, e.g. after lines estimated over a gap)
+    c0 = float(r[0])
+    c1 = float((r[-1] - r[0]) / (t[-1] - t[0]))
+    y = (r - c0) - c1 * (t - t[0])
+    return resample._pchip_blocks(t, x, y, ref[0] + c1, g, rate, q) + (c0 + c1 * (g - t[0]))
 
 
 def _too_short(segs, dur, longest, ch, fs) -> InputError:
@@ -692,8 +698,13 @@ def _derive_segment(g, ins, n_trim, fs, kw, refs, base_radii, teeth) -> dict[str
             continue
         om, A, T = refs[shaft]
         res[shaft] = r
-        speed = dif.derivative(r, fs, 1, **kw) + om
-        alpha[shaft] = dif.derivative(r, fs, 2, **kw)
+        # the derivatives of r less its chord over the stretch (the same in exact arithmetic; the FFT
+        # convolution's rounding scales with the input's size, e.g. a drift of the reference)
+        i = r.size // 2
+        c1 = float((r[-1] - r[0]) / (g[-1] - g[0]))
+        dr = (r - float(r[i])) - c1 * (g - g[i])
+        speed = dif.derivative(dr, fs, 1, **kw) + (om + c1)
+        alpha[shaft] = dif.derivative(dr, fs, 2, **kw)
         out[f"{shaft}_angle_rad"] = (A + om * (g[sl] - T)) + r[sl]
         out[f"{shaft}_speed_rpm"] = speed[sl] * 60 / (2 * np.pi)
         out[f"{shaft}_angular_acceleration_rad_s2"] = alpha[shaft][sl]

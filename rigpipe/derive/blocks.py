@@ -96,7 +96,7 @@ class Prep:
         if self.has_index:
             return np.asarray(a["edge_index"], dtype=np.int64)
         rows = row0 + np.arange(a["tick"].size, dtype=np.int64)
-        k = np.searchsorted(self.miss_rows, rows, side="left")
+        k = np.searchsorted(self.miss_rows, rows, side="right")   # gaps before or at this row
         return rows + np.concatenate(([0], self.miss_cum))[k]
 
     def values(self, a: dict, row0: int, state: dict) -> np.ndarray:

@@ -63,28 +63,14 @@ class Welch:
         self.buf = b.copy()
 
     def _sum(self, b: np.ndarray, k: int) -> np.ndarray:
-        """Sum of the k one-sided periodograms of the windows at 0, step, ... of ``b``: what
-        :func:`scipy.signal.welch` (detrend "constant", one-sided) averages, its scaling
-        (``spectrum``: 1/(Σw)², ``density``: 1/(fs·Σw²)), in frames of a few windows."""
-        if self.win is None:
-            self.win = signal.get_window(self.window, self.nper)
-            self.scale = (1.0 / self.win.sum() ** 2 if self.scaling == "spectrum"
-                          else 1.0 / (self.fs * (self.win * self.win).sum()))
-            self.f = np.fft.rfftfreq(self.nper, 1.0 / self.fs)
-        from numpy.lib.stride_tricks import sliding_window_view
-
-        frames = sliding_window_view(b[:(k - 1) * self.step + self.nper], self.nper)[::self.step]
-        out = np.zeros(self.nper // 2 + 1)
-        for i in range(0, k, 16):
-            fr = frames[i:i + 16]
-            X = np.fft.rfft((fr - fr.mean(axis=1, keepdims=True)) * self.win, axis=1)
-            out += (X.real ** 2 + X.imag ** 2).sum(axis=0)
-        out *= self.scale
-        if self.nper % 2:
-            out[1:] *= 2
-        else:
-            out[1:-1] *= 2
-        return out
+        """Sum of the k periodograms of the windows at 0, step, ... of ``b``: one
+        :func:`scipy.signal.welch` call (detrend "constant", one-sided, its scaling) over them, so
+        every window's periodogram is the one a whole-segment call gives."""
+        L = (k - 1) * self.step + self.nper
+        f, p = signal.welch(b[:L], fs=self.fs, window=self.window, nperseg=self.nper, noverlap=self.nover,
+                            detrend="constant", scaling=self.scaling, average="mean")
+        self.f = f
+        return p * k
 
     def result(self) -> tuple[np.ndarray, np.ndarray] | None:
         if not self.count:
@@ -147,12 +133,13 @@ class AngleDomain:
             u = pos - i
             li = i - base
             um, u1, u2 = u + 1.0, u - 1.0, u - 2.0
-            wm, w0, w1, w2 = -u * u1 * u2 / 6.0, um * u1 * u2 / 2.0, -um * u * u2 / 2.0, um * u * u1 / 6.0
-            c0 = self.c_ang.size - c                     # 0: the carries are as long as c
             for name, x in xs.items():
                 cx = self.c_x.get(name, np.zeros(0))
                 xx = np.concatenate((cx, np.asarray(x, np.float64))) if cx.size else np.asarray(x, np.float64)
-                out[name] = xx[li - 1 + c0] * wm + xx[li + c0] * w0 + xx[li + 1 + c0] * w1 + xx[li + 2 + c0] * w2
+                xm, x0, x1, x2 = xx[li - 1], xx[li], xx[li + 1], xx[li + 2]
+                # resample.sample_at's expression, term for term (the same rounding as over the segment)
+                out[name] = (-xm * u * u1 * u2 / 6.0 + x0 * um * u1 * u2 / 2.0
+                             - x1 * um * u * u2 / 2.0 + x2 * um * u * u1 / 6.0)
             out["_k"] = np.arange(self.k, self.k + theta.size)
             self.k += theta.size
         keep = min(self.CARRY + 1, ang.size)
