@@ -75,7 +75,7 @@ nav:
       # build (and tests/test_docs_site.py) fails while a page in docs/ is missing from the nav.
       - Long recordings: long-recordings.md
       - Streaming store: streaming-store.md
-      # - Derive in blocks: block-derive.md
+      - Derive in blocks: block-derive.md
       - Accumulating metrics: accumulating-metrics.md
       - Large CAN logs: can-logs.md
       - Run-ups: run-ups.md

@@ -57,7 +57,8 @@ def resolve_rig(reader, rig: str | Path | Rig | None) -> Rig:
 def ingest(path: str | Path, rig: str | Path | Rig | None = None, out: str | Path | None = None,
            force: bool = False, salvage: bool = False, quiet: bool = True,
            progress: Callable[[str, int, int], None] | None = None, time_source: str | None = None,
-           derive: bool = True, rrd: str | None = None, rrd_windows: list[str] | None = None) -> Store:
+           derive: bool = True, rrd: str | None = None, rrd_windows: list[str] | None = None,
+           workers: int | None = 1, scheduler: str | None = None) -> Store:
     """Ingest a recording into a channel store and return it.
 
     Parameters
@@ -79,6 +80,7 @@ def ingest(path: str | Path, rig: str | Path | Rig | None = None, out: str | Pat
         default), ``rrd_windows`` ``"START:END"`` strings, s from the recording start
         (:func:`rigpipe.viz.rrd_plan.plan`); given for a store whose .rrd was written with other
         ones, the .rrd is rewritten
+    workers, scheduler : where derive runs its blocks (:func:`rigpipe.derive.derive_store`)
 
     Returns
     -------
@@ -112,7 +114,8 @@ def ingest(path: str | Path, rig: str | Path | Rig | None = None, out: str | Pat
             else:
                 store = _decode_and_store(reader, path, rig_obj, out_path, force, salvage, quiet, progress)
             if derive:
-                _post_ingest(store, quiet=quiet, progress=progress, rrd=rrd, rrd_windows=rrd_windows)
+                _post_ingest(store, quiet=quiet, progress=progress, rrd=rrd, rrd_windows=rrd_windows,
+                             workers=workers, scheduler=scheduler)
     except BaseException:
         remove_created(created)
         raise
@@ -178,7 +181,8 @@ def _up_to_date(st: Store, sha: str, rig: Rig) -> bool:
 
 
 def _post_ingest(store: Store, quiet: bool = True, progress: Callable[[str, int, int], None] | None = None,
-                 rrd: str | None = None, rrd_windows: list[str] | None = None):
+                 rrd: str | None = None, rrd_windows: list[str] | None = None,
+                 workers: int | None = 1, scheduler: str | None = None):
     """The stages ``rigpipe ingest`` runs after writing the store: derive + ``recording.rrd``,
     each only when the store has not completed it (a rerun after a kill or a full disk
     completes what is missing; a derive made by ``rigpipe derive`` with other settings is kept).
@@ -210,7 +214,7 @@ def _post_ingest(store: Store, quiet: bool = True, progress: Callable[[str, int,
             from rigpipe.derive import derive_store
 
             try:
-                res = derive_store(store.path, unsteady="bin", fit_to_sources=True,
+                res = derive_store(store.path, unsteady="bin", fit_to_sources=True, workers=workers, scheduler=scheduler,
                                    progress=None if progress is None else (lambda s: progress(f"derive:{s}", 0, 0)))
             except InputError as exc:
                 if getattr(exc, "retry", False):
@@ -232,6 +236,7 @@ def _post_ingest(store: Store, quiet: bool = True, progress: Callable[[str, int,
 
             if progress is not None:
                 progress("rerun", 0, 0)
+            # recording.rrd reads every signal from the store's files (a long record's result holds none)
             write_recording(store.path, res, rrd=rrd, windows=rrd_windows)
         store.manifest = Store.open(store.path).manifest
     if not quiet and res is not None and (res.metrics.get("gaps") or {}).get("count"):

@@ -147,12 +147,14 @@ def analyse(signals: dict[str, np.ndarray], chain, *, teeth: tuple[int, int], re
     return RunupResult(metrics, cuts, waterfall, tr, notes)
 
 
-def attach(res, *, teeth: tuple[int, int], **kw) -> None:
+def attach(res, *, teeth: tuple[int, int], signals: dict[str, np.ndarray] | None = None, **kw) -> None:
     """Add the run-up analysis to an unsteady :class:`rigpipe.derive.DeriveResult` (in place):
     ``res.runup`` and ``res.metrics["runup"]``; when it cannot be done, why goes to
-    ``not_derived`` (the record is still derived)."""
+    ``not_derived`` (the record is still derived). ``signals``: the derived columns to track
+    (default ``res.signals``; a block-derived long record holds none in memory, and derive
+    passes the tracked columns read from its derived.parquet)."""
     try:
-        ru = analyse(res.signals, res.chain, teeth=teeth, **kw)
+        ru = analyse(res.signals if signals is None else signals, res.chain, teeth=teeth, **kw)
     except InputError as exc:
         res.not_derived["run-up order cuts"] = str(exc)
         res.metrics["runup"] = None

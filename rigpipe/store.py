@@ -65,7 +65,7 @@ FORMAT_VERSION = 1
 
 #: The stages of a store, in order, and the files each writes inside it.
 STAGES = ("store", "derive", "rrd")
-STAGE_FILES = {"store": (), "derive": ("derived.parquet", "metrics.json", "spectra.parquet"),
+STAGE_FILES = {"store": (), "derive": ("derived.parquet", "metrics.json", "spectra.parquet", "trends.parquet"),
                "rrd": ("recording.rrd",)}
 
 

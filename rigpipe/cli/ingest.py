@@ -74,14 +74,20 @@ def ingest_cmd(
                                       help=RRD_HELP),
     rrd_window: Optional[list[str]] = typer.Option(None, "--rrd-window", metavar="START:END",
                                                    help=RRD_WINDOW_HELP),
+    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="Processes for derive's blocks "
+                                          "(default: one per core, at most 2; 1: in this process)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDR", help="Run derive's blocks on a "
+                                            "dask cluster (scheduler address, e.g. tcp://host:8786)."),
 ) -> None:
     from rigpipe.cli.console import Steps
+    from rigpipe.cli.derive import default_workers
     from rigpipe.ingest_api import ingest
 
     with Steps(enabled=not (quiet or as_json)) as steps:
         store = ingest(recording, rig=rig, out=out, force=force, salvage=salvage, quiet=quiet or as_json,
                        progress=ingest_progress(steps, recording, derive) if steps.enabled else None,
-                       time_source=time, derive=derive, rrd=rrd, rrd_windows=rrd_window or None)
+                       time_source=time, derive=derive, rrd=rrd, rrd_windows=rrd_window or None,
+                       workers=default_workers(workers), scheduler=scheduler)
     if spawn:
         from rigpipe.errors import InputError
         from rigpipe.viz import rerun_log
