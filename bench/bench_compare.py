@@ -23,7 +23,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from rigpipe.compare.run import compare  # noqa: E402
+from rigpipe.compare_api import compare  # noqa: E402
 from rigpipe.dynamics.cards import load_card  # noqa: E402
 from rigpipe.ingest_api import ingest  # noqa: E402
 from rigpipe.rig import parse_rig  # noqa: E402

@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 
 from rigpipe.cli.main import main as rigpipe_main
-from rigpipe.compare.run import compare, resolve_pair
+from rigpipe.compare.run import resolve_pair
+from rigpipe.compare_api import compare
 from rigpipe.dynamics.cards import load_card
 from rigpipe.errors import InputError
 from rigpipe.ingest_api import ingest

@@ -76,7 +76,7 @@ def test_verdict_counts_every_table(case):
 def test_cli_verdict_is_the_same_everywhere_and_sets_the_exit_code(case, tmp_path, monkeypatch, capsys):
     """Terminal (80 columns, piped), --json, comparison.json, the HTML header and the Rerun
     document all give one verdict; exit 3 iff a row failed, after every output was written."""
-    import rigpipe.compare.run as run
+    import rigpipe.compare_api as run
 
     build, (n_pass, n_fail), table, words = CASES[case]
 

@@ -89,7 +89,7 @@ def test_compare_runup_against_the_same_card(runup, tmp_path):
     measured ones agree within one analysis bin and 10 % in amplitude (the synthetic recording's
     own noise and sensor models are the only difference); a card tolerance on the resonance speed
     passes, an absurd one on the amplitude fails and the verdict's exit code is 3."""
-    from rigpipe.compare.run import compare
+    from rigpipe.compare_api import compare
     from rigpipe.dynamics.cards import load_card
 
     d, _, doc = runup

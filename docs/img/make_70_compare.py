@@ -14,7 +14,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from rigpipe.compare.run import compare  # noqa: E402
+from rigpipe.compare_api import compare  # noqa: E402
 
 
 def main() -> int:

@@ -1,6 +1,6 @@
 """``rigpipe compare``: a recording next to a bundled model, like with like.
 
-A thin layer over :func:`rigpipe.compare.run.compare`.
+A thin layer over :func:`rigpipe.compare_api.compare`.
 """
 from __future__ import annotations
 
@@ -50,7 +50,7 @@ def compare_cmd(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress and no table; errors only."),
 ) -> None:
     from rigpipe.cli.console import Steps, out_console
-    from rigpipe.compare.run import compare
+    from rigpipe.compare_api import compare
 
     with Steps(enabled=not (quiet or as_json)) as steps:
         steps.step("compare", total=1.0, unit="%")

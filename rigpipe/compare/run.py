@@ -1,10 +1,15 @@
-"""``compare``: a recording next to a bundled model, like with like.
+"""``compare``, the domain: a derived store next to a bundled model, like with like.
+
+Pure functions of a derived store and a card that return a
+:class:`rigpipe.compare.table.Comparison`; nothing here ingests, locks or writes
+files. Turning a recording into a store and writing ``comparison.json``,
+``report.html`` and ``compare.rrd`` is orchestration, one layer up in
+:mod:`rigpipe.compare_api` (beside :mod:`rigpipe.ingest_api`).
 
 Steps (each named in the report):
 
-1. **Store.** A recording is ingested (:func:`rigpipe.ingest_api.ingest`, which
-   derives it); a store is opened. The store's manifest holds the processing chain
-   the measurement went through.
+1. **Store** (:func:`rigpipe.compare_api.open_store`): a derived store; its
+   manifest holds the processing chain the measurement went through.
 2. **Model.** The card (:func:`rigpipe.dynamics.cards.load_card`) plus the
    recording's rig description: its gear pair with its modifications and errors.
    A card that pins a different pair is refused unless ``use_card_pair``.
@@ -21,14 +26,14 @@ Steps (each named in the report):
    same rate, filters, cut-off, trimming, windows, spectral resolution.
 7. **Tables** (:mod:`rigpipe.compare.table`): per quantity RMS, peak-to-peak,
    kurtosis, crest factor, mesh-harmonic amplitudes and frequencies, dominant
-   peaks, ratio, relative difference, tolerance verdict; with a baseline, the
-   effect of the change measured against simulated (seed 003's table,
-   docs/references.md).
-8. **Outputs**: ``comparison.json``, ``report.html``, ``compare.rrd``.
+   peaks, ratio, relative difference, tolerance verdict; with a baseline
+   (:func:`add_baseline`), the effect of the change measured against simulated
+   (seed 003's table, docs/references.md).
+8. **Outputs** (:func:`rigpipe.compare_api.write_outputs`): ``comparison.json``,
+   ``report.html``, ``compare.rrd``.
 """
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import platform
@@ -42,7 +47,6 @@ from rigpipe.compare.operating import (SPEED_BINNED_HINT, check_validity, measur
 from rigpipe.compare.sensors import resample_many, sensor_models
 from rigpipe.compare.table import (Comparison, SignalPair, effect_rows, metric_rows, parse_tolerances, quantity_order, sort_rows)
 from rigpipe.errors import InputError
-from rigpipe.fsutil import atomic_write_text
 from rigpipe.store import sha256_file
 
 #: derived signal name (rigpipe.derive) -> (quantity key, unit)
@@ -127,31 +131,6 @@ def recording_times(manifest: dict, window: tuple[float, float]) -> dict:
         w0, w1 = w0 - origin * 1e-9, w1 - origin * 1e-9
     out["window_from_start_s"] = [w0, w1]
     return out
-
-
-def open_store(rec_or_store: str | Path, rig=None, progress: Callable[[str], None] | None = None):
-    """A derived :class:`rigpipe.store.Store` for a recording file (ingested, idempotently) or a store folder."""
-    from rigpipe.store import Store
-
-    p = Path(rec_or_store)
-    if not p.exists():
-        raise InputError(f"{p}: no such recording or store")
-    if p.is_dir():
-        st = Store.open(p)
-    else:
-        from rigpipe.ingest_api import ingest
-
-        if progress:
-            progress(f"ingest {p.name}")
-        st = ingest(p, rig=rig, quiet=True)
-    if "processing_chain" not in st.manifest:
-        from rigpipe.derive import derive_store
-
-        if progress:
-            progress(f"derive {st.path.name}")
-        derive_store(st.path, unsteady="bin")
-        st = Store.open(st.path)
-    return st
 
 
 def _pair_differences(a, b) -> list[str]:
@@ -470,79 +449,42 @@ def compare_one(store, card, *, use_card_pair: bool = False, progress: Callable[
     return c
 
 
-# --------------------------------------------------------------------------- the whole job
-def compare(rec_or_store, model, baseline=None, out=None, use_card_pair: bool = False, *, spawn: bool = False,
-            rig=None, write: bool = True, progress: Callable[[float, str], None] | None = None,
-            max_speed_spread: float | None = None) -> Comparison:
-    """Compare a recording (or store) with a model card; optionally the effect of a change.
+# --------------------------------------------------------------------------- a store, and the effect of a change
+def is_runup(st) -> bool:
+    """Whether a derived store holds a run-up analysis (unsteady record, rigpipe.runup)."""
+    p = st.file("metrics.json")
+    if not p.exists():
+        return False
+    m = json.loads(p.read_text())
+    return not m.get("stationary", True) and bool(m.get("runup"))
 
-    Parameters
-    ----------
-    rec_or_store : path of a recording (ingested and derived when needed) or of a ``.rigpipe`` store
-    model : card name (bundled, ``sims/<name>.toml``), card path, or a loaded
-        :class:`rigpipe.dynamics.cards.Card`
-    baseline : recording or store before the change (e.g. the unmodified pair), optional
-    out : output folder (default ``<store>/compare_<card>/``)
-    use_card_pair : simulate the card's own pair when it differs from the recording's
-    spawn : open the Rerun viewer on the written ``compare.rrd``
-    rig : rig description for a recording that carries none
-    write : write ``comparison.json``, ``report.html`` and ``compare.rrd``
-    progress : callable(fraction, what)
-    max_speed_spread : limit on (max − min)/mean of the segment speeds (default twice
-        the chain's ``max_speed_variation``, which is a ± fraction)
 
-    Returns
-    -------
-    Comparison (``outputs`` holds the written paths)
-
-    Raises
-    ------
-    InputError
-        Unknown card (the bundled ones are listed), a differing gear pair without
-        ``use_card_pair``, an unsteady recording, unreadable inputs.
-    """
-    from rigpipe.dynamics.cards import load_card
-
-    t_all = time.perf_counter()
-    say = progress or (lambda f, w: None)
-    card = load_card(model) if isinstance(model, (str, Path)) else model
-    say(0.02, "store")
-    st = open_store(rec_or_store, rig=rig, progress=lambda w: say(0.05, w))
-
-    def sub(lo, hi):
-        return lambda f, w: say(lo + (hi - lo) * f, w)
-
-    if _is_runup(st):                 # a run-up / run-down: the model swept over the measured speed trace
-        if baseline is not None:
+def compare_store(st, card, *, use_card_pair: bool = False, max_speed_spread: float | None = None,
+                  progress: Callable[[float, str], None] | None = None, with_baseline: bool = False) -> Comparison:
+    """One derived store against a card: a run-up / run-down swept over its measured speed trace
+    (:func:`rigpipe.compare.runup.compare_runup`), else :func:`compare_one` at its operating point.
+    ``with_baseline``: the caller will add a baseline (:func:`add_baseline`), which a run-up refuses."""
+    if is_runup(st):                 # a run-up / run-down: the model swept over the measured speed trace
+        if with_baseline:
             raise InputError(f"--baseline: the effect of a change is compared at one steady operating point; "
                              f"{st.path} is a run-up (compare each run-up with the model on its own)")
         from rigpipe.compare.runup import compare_runup
 
-        c = compare_runup(st, card, use_card_pair=use_card_pair, progress=sub(0.05, 0.85))
-    else:
-        c = compare_one(st, card, use_card_pair=use_card_pair, max_speed_spread=max_speed_spread,
-                        progress=sub(0.05, 0.55 if baseline is not None else 0.85))
-    if baseline is not None:
-        bst = open_store(baseline, rig=rig, progress=lambda w: say(0.55, w))
-        b = compare_one(bst, card, use_card_pair=use_card_pair, max_speed_spread=max_speed_spread,
-                        progress=sub(0.55, 0.85))
-        c.baseline = b
-        c.effects = effect_rows(c.rows, b.rows, tolerance_pp=c.model.get("effect_tolerances_pp") or None)
-        c.inputs.update(b.inputs)
-        for e in c.effects:
-            if e.same_direction is False and e.metric in ("rms", "h1_amp"):
-                c.warnings.append(f"{e.quantity} {e.metric}: the change goes the other way in the model "
-                                  f"({100 * e.measured_change:+.1f} % measured, {100 * e.simulated_change:+.1f} % simulated)")
-    if write:
-        outdir = Path(out) if out is not None else st.path / f"compare_{card.name}"
-        say(0.88, "report")
-        from rigpipe.fsutil import target_lock
+        return compare_runup(st, card, use_card_pair=use_card_pair, progress=progress)
+    return compare_one(st, card, use_card_pair=use_card_pair, max_speed_spread=max_speed_spread, progress=progress)
 
-        inside = outdir.resolve().is_relative_to(st.path.resolve())      # writing into the store: its lock
-        with target_lock(st.path) if inside else contextlib.nullcontext():
-            write_outputs(c, outdir, spawn=spawn)
-    c.timings["total_s"] = time.perf_counter() - t_all
-    say(1.0, "done")
+
+def add_baseline(c: Comparison, b: Comparison) -> Comparison:
+    """``c`` with the baseline ``b`` (same card): the effect of the change baseline -> this one,
+    measured against simulated (:func:`rigpipe.compare.table.effect_rows`), the baseline's inputs,
+    and a warning for each RMS / first-harmonic change that goes the other way in the model."""
+    c.baseline = b
+    c.effects = effect_rows(c.rows, b.rows, tolerance_pp=c.model.get("effect_tolerances_pp") or None)
+    c.inputs.update(b.inputs)
+    for e in c.effects:
+        if e.same_direction is False and e.metric in ("rms", "h1_amp"):
+            c.warnings.append(f"{e.quantity} {e.metric}: the change goes the other way in the model "
+                              f"({100 * e.measured_change:+.1f} % measured, {100 * e.simulated_change:+.1f} % simulated)")
     return c
 
 
@@ -565,32 +507,4 @@ def input_hashes(manifest: dict, card) -> dict[str, str]:
         inputs[str(card.path)] = sha256_file(card.path)
     return inputs
 
-
-def _is_runup(st) -> bool:
-    """Whether a derived store holds a run-up analysis (unsteady record, rigpipe.runup)."""
-    p = st.file("metrics.json")
-    if not p.exists():
-        return False
-    m = json.loads(p.read_text())
-    return not m.get("stationary", True) and bool(m.get("runup"))
-
-
-def write_outputs(c: Comparison, outdir: str | Path, *, spawn: bool = False) -> dict[str, str]:
-    """comparison.json, report.html and compare.rrd into ``outdir`` (each written atomically)."""
-    from rigpipe.report.html import write_report
-    from rigpipe.viz.compare_rerun import write_rrd
-
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    c.outputs = {"json": str(outdir / "comparison.json"), "report": str(outdir / "report.html"),
-                 "rrd": str(outdir / "compare.rrd")}
-    write_rrd(c, outdir / "compare.rrd", spawn=spawn)
-    t1 = time.perf_counter()
-    write_report(c, outdir / "report.html")
-    t2 = time.perf_counter()
-    c.timings["rrd_s"] = t1 - t0
-    c.timings["report_s"] = t2 - t1
-    atomic_write_text(outdir / "comparison.json", json.dumps(c.to_dict(), indent=1, allow_nan=False))
-    return c.outputs
 

@@ -5,7 +5,7 @@ them. Comparing the model's ``loa_acc`` output directly with a measured LOA
 acceleration that went through an edge-timing chain, a low-pass filter and a
 numerical double derivative would compare unlike things. So the simulation is
 first turned into what the sensors see, and those signals then go through the
-recording's own processing chain (:func:`rigpipe.compare.run.compare`).
+recording's own processing chain (:func:`rigpipe.compare.run.compare_one`).
 
 - **Encoders** see only their shaft's rotation: the absolute angles ``θp(t)``,
   ``θg(t)`` (nominal rotation included). The chain forms from them the

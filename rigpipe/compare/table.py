@@ -1,6 +1,6 @@
 """The comparison tables: measured next to simulated, and the effect of a change.
 
-Pure data and arithmetic, no I/O. :func:`rigpipe.compare.run.compare` fills a
+Pure data and arithmetic, no I/O. :func:`rigpipe.compare.run.compare_one` fills a
 :class:`Comparison`; the CLI, the HTML report and the Rerun recording only read it.
 
 Definitions (used in every table, the report and ``comparison.json``):
@@ -518,7 +518,7 @@ def match_peaks(measured: Iterable[tuple[float, float]], simulated: Iterable[tup
 
 @dataclass
 class Comparison:
-    """Everything ``rigpipe compare`` found. Built by :func:`rigpipe.compare.run.compare`."""
+    """Everything ``rigpipe compare`` found. Built by :func:`rigpipe.compare.run.compare_one` (or `compare_runup`)."""
 
     recording: str
     model: dict                       # name, kind, title, sources, tolerances (as given), validity, pair_source
