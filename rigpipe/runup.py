@@ -220,24 +220,3 @@ def resonance_rows(runup_metrics: dict | None, *, limit: int | None = None) -> l
 
 
 RESONANCE_COLUMNS = ("signal", "order", "rpm", "Hz", "amplitude", "ampl.", "zeta", "note")
-
-
-def print_resonances(console, runup_metrics: dict | None, title: str = "") -> None:
-    """The resonance table (rigpipe.cli.console) and the sweep line, for ``derive`` and ``ingest``."""
-    from rigpipe.cli.console import make_table, print_table
-
-    if not runup_metrics:
-        return
-    sw = runup_metrics["sweep"]
-    console.print(f"run-up: {sw['direction']} {sw['speed_min_rpm']:.0f}–{sw['speed_max_rpm']:.0f} rpm at "
-                  f"{sw['sweep_rate_rpm_s']:.1f} rpm/s, {sw['windows']} windows of "
-                  f"{runup_metrics['settings']['revolutions']} rev (order resolution {sw['order_resolution']:.3g}, "
-                  f"up to {sw['speed_change_per_window_rpm']['max']:.1f} rpm per window)")
-    rows = resonance_rows(runup_metrics)
-    if rows:
-        print_table(console, make_table(RESONANCE_COLUMNS, rows, wrap=("note",), right=RESONANCE_COLUMNS[2:7]),
-                    title=title or "resonances (peaks of the order cuts)")
-    else:
-        console.print("no resonance in the order cuts (no peak ≥ 3 dB above its baseline)")
-    for n in runup_metrics.get("notes") or []:
-        console.print(f"[yellow]run-up[/] {n}")

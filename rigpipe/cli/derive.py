@@ -101,7 +101,7 @@ def derive_cmd(
                 title=f"{store}: mesh {m['mesh_frequency_hz']:.2f} Hz, grid {m['grid_rate_hz']:.0f} Hz, "
                       f"cut-off {m['cutoff_hz']:.1f} Hz")
     if m.get("runup"):                       # a run-up / run-down: resonances of the order cuts
-        from rigpipe.runup import print_resonances
+        from rigpipe.cli.console import print_resonances
 
         print_resonances(out_console(), m["runup"])
     gl = gap_line(m["gaps"]) if (m.get("gaps") or {}).get("count") else None

@@ -129,7 +129,8 @@ def ingest_cmd(
     con = out_console()
     print_table(con, make_table(cols, rows, right=cols[3:], box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 0)),
                 title=str(store.path))
-    from rigpipe.runup import load as load_runup, print_resonances
+    from rigpipe.cli.console import print_resonances
+    from rigpipe.runup import load as load_runup
 
     print_resonances(con, load_runup(store)[0])          # a run-up: resonances of the order cuts
     unk = m["reader"]["unknown"]
