@@ -64,6 +64,7 @@ nav:
       - Your first recording: tutorials/first-recording.md
       - Compare with a model of your gear pair: tutorials/model-card.md
       - A CAN rig: tutorials/can-rig.md
+      - A run-up and a campaign: tutorials/runup-campaign.md
   - How-to guides:
       - Ingest recordings: ingest.md
       - CAN logs: can.md

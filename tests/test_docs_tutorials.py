@@ -12,7 +12,7 @@ Rules of a tutorial page (also in docs/getting-started.md, "How the tutorials ar
 - Blocks in any other language (console, text) are shown, not run: output, or a command that opens
   a window (the Rerun viewer).
 - The page runs in an empty folder holding only links to the repository's ``recordings/``,
-  ``sims/`` and ``schemas/`` (what a reader in the clone's root sees); the test checks afterwards
+  ``sims/``, ``schemas/`` and ``scripts/`` (what a reader in the clone's root sees); the test checks afterwards
   that nothing was written into them. rigpipe is the one under test (PYTHONPATH = this checkout),
   COLUMNS=80 and stdout is a pipe, as in CI.
 
@@ -32,7 +32,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 TUTORIALS = sorted((ROOT / "docs" / "tutorials").glob("*.md"))
 RUN_LANGS = {"bash", "python"}
-SHARED = ("recordings", "sims", "schemas")
+SHARED = ("recordings", "sims", "schemas", "scripts")
 FENCE = re.compile(r"^(`{3,})([\w+-]*)[^\n]*$")
 WRITE = re.compile(r"^<!--\s*write:\s*(\S+)\s*-->\s*$")
 
@@ -117,7 +117,7 @@ def test_tutorial_runs(page, tmp_path):
 
 def test_there_are_tutorials():
     names = {p.stem for p in TUTORIALS}
-    assert {"own-rig", "first-recording", "model-card", "can-rig"} <= names
+    assert {"own-rig", "first-recording", "model-card", "can-rig", "runup-campaign"} <= names
 
 
 def test_extract_blocks_and_script():
