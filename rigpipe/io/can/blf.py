@@ -575,6 +575,11 @@ class BlfFrames:
         cols = _decode(buf, offs, sizes, types, hvers, self.counts)
         if cols is None:
             return None
+        return self._batch_cols(cols)
+
+    def _batch_cols(self, cols: dict) -> FrameArrays:
+        """Decoded columns (``id ext fd rtr err dlc length data channel rel time_ok``) → a checked batch
+        (shared with the text readers, :mod:`rigpipe.io.can.asc`)."""
         path, salvage = self.path, self.salvage
         n0 = self.n
         checks = {"bus_number_out_of_range": cols["channel"] > MAX_CHANNEL,
@@ -676,6 +681,12 @@ class BlfFrames:
         if out["truncated"]:
             w.append(f"{name}: truncated BLF at byte {out['at_byte']} ({out['reason']}); frames before the "
                      f"break kept")
+        self._report_counts(lambda n_kept: not n_kept and out["truncated"],
+                            f"{path}: no frame could be read before the break ({out.get('reason')})")
+
+    def _report_counts(self, empty_is_error=None, empty_why: str = "") -> None:
+        """The frame counts, dropped and short frames into :attr:`report` (shared with the text readers)."""
+        name, rep, w = self.path.name, self.report, self.report["warnings"]
         if self.dropped:
             rep["dropped"] = self.dropped
             n_drop = sum(v for k, v in self.dropped.items() if not k.endswith("_example"))
@@ -683,8 +694,8 @@ class BlfFrames:
             w.append(f"{name}: {n_drop} frame(s) dropped whose identifier, bus or time cannot be held "
                      f"(salvage; e.g. {ex})")
         n_kept = self.n - sum(v for k, v in self.dropped.items() if not k.endswith("_example"))
-        if not n_kept and out["truncated"]:
-            raise InputError(f"{path}: no frame could be read before the break ({out['reason']})")
+        if empty_is_error is not None and empty_is_error(n_kept):
+            raise InputError(empty_why)
         rep.update({"frames": n_kept, "short_frames": self.short, "short_examples": self.short_ex,
                     "classic_dlc_over_8": self.over8, "error_frames": self.err, "remote_frames": self.rtr,
                     "time_exact": True, "absolute_time": self.start_ns is not None})
@@ -697,11 +708,15 @@ class BlfFrames:
 
 def read_blf(path: str | Path, *, salvage: bool = False, progress=None) -> tuple[FrameArrays, dict]:
     """All frames of a BLF as one :class:`FrameArrays` and the report (see :class:`BlfFrames`)."""
-    it = BlfFrames(path, salvage=salvage, progress=progress)
+    return read_all(BlfFrames(path, salvage=salvage, progress=progress), "blf")
+
+
+def read_all(it, fmt: str) -> tuple[FrameArrays, dict]:
+    """Every batch of a streaming frame reader (:class:`BlfFrames`, ``AscFrames`` …) as one FrameArrays."""
     parts = list(it)
     frames = FrameArrays.concatenate(parts) if parts else FrameArrays.empty()
     frames.absolute = it.start_ns is not None
-    frames.meta = {"path": str(path), "format": "blf"}
+    frames.meta = {"path": str(it.path), "format": fmt}
     return frames, it.report
 
 

@@ -508,6 +508,10 @@ def read_frames(path: str | Path, *, salvage: bool = False,
     report: dict = {"format": key.lstrip("."), "warnings": []}
     if key == ".blf":        # the vectorised reader (rigpipe.io.can.blf), .blf.gz included
         return read_blf(path, salvage=salvage, progress=progress)
+    if key == ".asc":        # the vectorised text reader (rigpipe.io.can.asc), .asc.gz included
+        from rigpipe.io.can.asc import read_asc
+
+        return read_asc(path, salvage=salvage, progress=progress)
     try:
         reader = _open_python_can(path, key)
     except InputError:
@@ -650,19 +654,28 @@ class CanLogReader(Reader):
     #: most frames per decoded batch of a BLF (rigpipe.io.can.blf.BATCH_FRAMES)
     BATCH_FRAMES = BATCH_FRAMES
 
-    def _is_blf(self) -> bool:
-        return self.path.name.lower().endswith((".blf", ".blf.gz"))
+    def _stream_cls(self):
+        """The streaming batch reader for this log (BLF, ASC), or None (read whole by read_frames)."""
+        low = self.path.name.lower()
+        if low.endswith((".blf", ".blf.gz")):
+            return BlfFrames
+        if low.endswith((".asc", ".asc.gz")):
+            from rigpipe.io.can.asc import AscFrames
+
+            return AscFrames
+        return None
 
     def read(self, rig, *, salvage: bool = False, progress=None) -> ReadResult:
-        """Whole channels. A BLF is decoded batch by batch as it is read (the frames of the whole
+        """Whole channels. A BLF or ASC is decoded batch by batch as it is read (the frames of the whole
         file are never held, only the sensors' decoded samples); other formats through
         :func:`read_frames`."""
         from rigpipe.io.can.channels import CanDecodeStream, channels_from_frames
 
         kw = dict(source=str(self.path), rig_toml=self.read_rig_toml(), salvage=salvage)
-        if self._is_blf():
+        cls = self._stream_cls()
+        if cls is not None:
             stream = CanDecodeStream(rig, rig_dir=self.rig_toml_path().parent, report={})
-            frames = BlfFrames(self.path, salvage=salvage, progress=progress, batch_frames=self.BATCH_FRAMES)
+            frames = cls(self.path, salvage=salvage, progress=progress, batch_frames=self.BATCH_FRAMES)
             for batch in frames:
                 stream.feed(batch)
             return stream.channels(frames.report, **kw)
