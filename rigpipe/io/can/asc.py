@@ -49,6 +49,7 @@ CHUNK_BYTES = 1 << 22
 MAX_LINE = 1 << 16
 MAX_ID = 0x1FFFFFFF
 
+_FD_LEN = FD_DLC_TO_LEN.astype(np.int64)
 #: slot kinds the kernel writes
 K_FRAME, K_SLOW = 1, 2
 
@@ -125,34 +126,47 @@ def _is_errorframe(buf, a, end):
 
 
 @njit(cache=True, nogil=True)
-def _line(buf, s, end, base, fd_len, k, t_ns, ids, ext, fd, rtr, err, dlc, length, data, chan, mism):
-    """Parse one stripped line buf[s:end] into row k; True if it is a frame the kernel took."""
-    # -- time: digits '.' digits (python-can's ASC_MESSAGE_REGEX), exact to the ns (half up beyond)
-    i = s
-    sec = 0
-    while i < end and 48 <= buf[i] <= 57:
-        sec = sec * 10 + (buf[i] - 48)
+def _decimal(buf, a, b, digits, need_dot):
+    """Decimal buf[a:b] in units of 10**-digits (half up beyond), exact int; -1 if not [0-9]+(.[0-9]+)."""
+    i = a
+    whole = 0
+    while i < b and 48 <= buf[i] <= 57:
+        whole = whole * 10 + (buf[i] - 48)
         i += 1
-        if sec > 9_000_000_000:
-            return False
-    if i == s or i >= end or buf[i] != 46:
-        return False
-    i += 1
-    f0 = i
+        if whole > 9_000_000_000 * 10 ** (9 - digits):
+            return -1
+    if i == a or (need_dot and (i >= b or buf[i] != 46)):
+        return -1
     frac = 0
     nd = 0
-    while i < end and 48 <= buf[i] <= 57:
-        if nd < 9:
-            frac = frac * 10 + (buf[i] - 48)
-        elif nd == 9 and buf[i] >= 53:
-            frac += 1
-        nd += 1
+    if i < b and buf[i] == 46:
         i += 1
-    if i == f0 or i >= end or not (buf[i] == 32 or buf[i] == 9):
-        return False
-    for _ in range(nd, 9):
+        if i == b:
+            return -1
+        while i < b and 48 <= buf[i] <= 57:
+            if nd < digits:
+                frac = frac * 10 + (buf[i] - 48)
+            elif nd == digits and buf[i] >= 53:
+                frac += 1
+            nd += 1
+            i += 1
+    if i != b:
+        return -1
+    for _ in range(nd, digits):
         frac *= 10
-    t = sec * 1_000_000_000 + frac
+    return whole * 10 ** digits + frac
+
+
+@njit(cache=True, nogil=True)
+def _line(buf, s, end, base, fd_len, k, t_ns, ids, ext, fd, rtr, err, dlc, length, data, chan, mism):
+    """Parse one stripped line buf[s:end] into row k; True if it is a frame the kernel took."""
+    # -- time: digits '.' digits (python-can's ASC_MESSAGE_REGEX), exact to the ns
+    i = _tok_end(buf, s, end)
+    if i >= end:
+        return False
+    t = _decimal(buf, s, i, 9, True)
+    if t < 0:
+        return False
     # -- channel or CANFD
     a = _skip_ws(buf, i, end)
     b = _tok_end(buf, a, end)
@@ -291,6 +305,19 @@ def _line(buf, s, end, base, fd_len, k, t_ns, ids, ext, fd, rtr, err, dlc, lengt
 
 
 @njit(cache=True, nogil=True)
+def _next_line(buf, pos, n):
+    """(first non-blank byte, end of the stripped line, the newline) of the line at ``pos``."""
+    e = pos
+    while e < n and buf[e] != 10:
+        e += 1
+    s = _skip_ws(buf, pos, e)
+    stop = e
+    while stop > s and (buf[stop - 1] == 32 or buf[stop - 1] == 9 or buf[stop - 1] == 13):
+        stop -= 1
+    return s, stop, e
+
+
+@njit(cache=True, nogil=True)
 def _scan(buf, pos, n, base, fd_len, cap, kind, line_no, line_at, line_end, t_ns, ids, ext, fd, rtr, err,
           dlc, length, data, chan, mism, lineno0):
     """Parse lines of buf[pos:n] (every line ends with a newline) into at most ``cap`` slots.
@@ -299,13 +326,7 @@ def _scan(buf, pos, n, base, fd_len, cap, kind, line_no, line_at, line_end, t_ns
     k = 0
     lines = 0
     while pos < n and k < cap:
-        e = pos
-        while e < n and buf[e] != 10:
-            e += 1
-        s = _skip_ws(buf, pos, e)
-        stop = e
-        while stop > s and (buf[stop - 1] == 32 or buf[stop - 1] == 9 or buf[stop - 1] == 13):
-            stop -= 1
+        s, stop, e = _next_line(buf, pos, n)
         lines += 1
         if stop > s:
             line_no[k] = lineno0 + lines
@@ -394,11 +415,12 @@ class AscFrames(BlfFrames):
             body, tail = text[:cut], text[cut:]
             if eof and not body.endswith(b"\n"):
                 body += b"\n"
+            if not lineno:
+                self._prepare(body)
             buf = np.frombuffer(body, np.uint8)
             pos, n = 0, len(body)
             while pos < n:
-                k, pos, lines = _scan(buf, pos, n, self.base, FD_DLC_TO_LEN.astype(np.int64), cap, *cols,
-                                      self.mismatch, lineno)
+                k, pos, lines = self._kernel(buf, pos, n, cap, cols, lineno)
                 lineno += lines
                 if k:
                     fr = self._slots(body, k, cols)
@@ -406,6 +428,19 @@ class AscFrames(BlfFrames):
                         yield fr
             if eof:
                 break
+
+    def _prepare(self, body: bytes) -> None:
+        """The header (``date``, ``base``, comments) before the first frame line, so the kernel knows the base."""
+        for raw in body[:MAX_LINE].split(b"\n")[:50]:
+            line = raw.decode("utf-8", "replace").strip()
+            if m := re.match(r"base\s+(?P<b>hex|dec)(?:\s+timestamps\s+(?P<t>absolute|relative))?", line, re.I):
+                self.base = 10 if m.group("b").lower() == "dec" else 16
+                self.relative = (m.group("t") or "absolute").lower() == "relative"
+            elif not (not line or line.startswith("//") or re.match(r"date\s|(no)?\s*internal\s+events", line, re.I)):
+                break
+
+    def _kernel(self, buf, pos, n, cap, cols, lineno):
+        return _scan(buf, pos, n, self.base, _FD_LEN, cap, *cols, self.mismatch, lineno)
 
     def _slots(self, body: bytes, k: int, cols) -> FrameArrays | None:
         kind, line_no, line_at, line_end, t_ns, ids, ext, fd, rtr, err, dlc, length, data, chan = cols
@@ -441,7 +476,7 @@ class AscFrames(BlfFrames):
             self.n += int(over.sum())
         fr = self._batch_cols(c)
         if fr is not None:
-            fr.meta = {"path": str(self.path), "format": "asc"}
+            fr.meta = {"path": str(self.path), "format": self.report["format"]}
         return fr
 
     # -- the slow path: header, comments, events, rare frame lines
@@ -453,7 +488,6 @@ class AscFrames(BlfFrames):
 
     def _slow(self, line: str, lineno: int, j: int, cols) -> bool:
         """Classify a line the kernel did not take; parse it with python-can if it is a frame."""
-        t_ns, ids, ext, fd, rtr, err, dlc, length, data, chan = cols[4:]
         if len(line) > MAX_LINE:
             self._count("too_long", lineno, line)
             return False
@@ -472,16 +506,7 @@ class AscFrames(BlfFrames):
             msg = self._python_can(line, lineno)
             if msg is None:
                 return False
-            a, _, b = line.split(None, 1)[0].partition(".")
-            t_ns[j] = int(a) * 1_000_000_000 + int((b + "000000000")[:9])
-            ids[j] = msg.arbitration_id
-            ext[j], fd[j], rtr[j], err[j] = msg.is_extended_id, msg.is_fd, msg.is_remote_frame, msg.is_error_frame
-            dlc[j] = min(int(msg.dlc), 255)
-            n = min(len(msg.data), MAX_DATA)
-            data[j, :] = 0
-            data[j, :n] = np.frombuffer(bytes(msg.data[:n]), np.uint8)
-            length[j] = n
-            chan[j] = 0 if msg.channel is None else int(msg.channel) + 1
+            _fill(cols, j, msg, _decimal_ns(line.split(None, 1)[0], 9), 1)
             return True
         for name, rx in _KINDS:
             if rx.match(line):
@@ -510,14 +535,19 @@ class AscFrames(BlfFrames):
             kw["channel"] = int(ch) - 1
             return r._process_classic_can_frame(rest, kw)
         except Exception as exc:      # python-can's ValueError/IndexError on a damaged line
-            what = f"{self.path}:{lineno}: cannot parse the frame line ({' '.join(str(exc).split())[:120] or type(exc).__name__}): {line[:100]}"
-            if not self.salvage:
-                raise InputError(what + " (pass salvage=True / --salvage to skip such lines)") from None
-            self._count("bad_frame", lineno, line)
-            return None
+            return self._bad_line(exc, lineno, line)
         finally:
             lg.removeHandler(quiet)
             self.mismatch[0] += quiet.count
+
+    def _bad_line(self, exc: Exception, lineno: int, line: str) -> None:
+        """A frame line python-can cannot parse: InputError naming the line, or with salvage counted."""
+        what = (f"{self.path}:{lineno}: cannot parse the {self.report['format'].upper()} frame line "
+                f"({' '.join(str(exc).split())[:120] or type(exc).__name__}): {line[:100]}")
+        if not self.salvage:
+            raise InputError(what + " (pass salvage=True / --salvage to skip such lines)") from None
+        self._count("bad_frame", lineno, line)
+        return None
 
     # -- the end
     def _finish_text(self) -> None:
@@ -529,6 +559,7 @@ class AscFrames(BlfFrames):
                       "fd_dlc_length_mismatch": int(self.mismatch[0])}
         if unknown:
             rep["asc"]["unknown_examples"] = self.bad_examples
+            rep["unparsed_lines"], rep["unparsed_examples"] = int(sum(unknown.values())), self.bad_examples
             w.append(f"{name}: {sum(unknown.values())} line(s) not understood and not read ("
                      + ", ".join(f"{k} ×{c} from line {self.first[k]}" for k, c in unknown.items())
                      + f"; e.g. {self.bad_examples[0]})")
@@ -536,6 +567,26 @@ class AscFrames(BlfFrames):
             w.append(f"{name}: {int(self.mismatch[0])} CAN FD line(s) whose DLC code does not match their data "
                      f"length (the data length is taken)")
         self._report_counts()
+
+
+def _decimal_ns(tok: str, digits: int) -> int:
+    """A decimal time token (s: ``digits`` 9, ms: 6) as int ns, exact (python-can's regex made it digits)."""
+    a, _, b = tok.partition(".")
+    return int(a) * 10 ** digits + int((b + "0" * digits)[:digits])
+
+
+def _fill(cols, j: int, msg, t: int, channel_base: int) -> None:
+    """Slot ``j`` from a python-can message (a rare line parsed by python-can itself)."""
+    t_ns, ids, ext, fd, rtr, err, dlc, length, data, chan = cols[4:]
+    t_ns[j] = t
+    ids[j] = msg.arbitration_id
+    ext[j], fd[j], rtr[j], err[j] = msg.is_extended_id, msg.is_fd, msg.is_remote_frame, msg.is_error_frame
+    dlc[j] = min(int(msg.dlc), 255)
+    n = min(len(msg.data), MAX_DATA)
+    data[j, :] = 0
+    data[j, :n] = np.frombuffer(bytes(msg.data[:n]), np.uint8)
+    length[j] = n
+    chan[j] = 0 if msg.channel is None else int(msg.channel) + channel_base
 
 
 def _alloc(cap: int):

@@ -512,6 +512,10 @@ def read_frames(path: str | Path, *, salvage: bool = False,
         from rigpipe.io.can.asc import read_asc
 
         return read_asc(path, salvage=salvage, progress=progress)
+    if key == ".trc":        # the vectorised text reader (rigpipe.io.can.trc), .trc.gz included
+        from rigpipe.io.can.trc import read_trc
+
+        return read_trc(path, salvage=salvage, progress=progress)
     try:
         reader = _open_python_can(path, key)
     except InputError:
@@ -663,10 +667,14 @@ class CanLogReader(Reader):
             from rigpipe.io.can.asc import AscFrames
 
             return AscFrames
+        if low.endswith((".trc", ".trc.gz")):
+            from rigpipe.io.can.trc import TrcFrames
+
+            return TrcFrames
         return None
 
     def read(self, rig, *, salvage: bool = False, progress=None) -> ReadResult:
-        """Whole channels. A BLF or ASC is decoded batch by batch as it is read (the frames of the whole
+        """Whole channels. A BLF, ASC or TRC is decoded batch by batch as it is read (the frames of the whole
         file are never held, only the sensors' decoded samples); other formats through
         :func:`read_frames`."""
         from rigpipe.io.can.channels import CanDecodeStream, channels_from_frames
