@@ -263,3 +263,57 @@ def test_can_ingest_streams_asc_like_frames(tmp_path):
         assert np.array_equal(a.time_ns, b.time_ns)
         for k in a.columns:
             assert np.array_equal(a.columns[k], b.columns[k], equal_nan=True), (a.name, k)
+
+
+# ------------------------------------------------------------------ fuzz: truncation and corruption
+def _seed_log(suffix: str) -> bytes:
+    """A small log written by python-can's own writer (with FD, remote and error frames for ASC)."""
+    import tempfile
+
+    import can
+
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / f"s{suffix}"
+        w = can.ASCWriter(str(p)) if suffix == ".asc" else can.TRCWriter(str(p))
+        for m in _messages(60, 11, fd=suffix == ".asc"):
+            if suffix == ".asc" or not (m.is_error_frame or m.is_remote_frame):
+                w.on_message_received(m)
+        w.stop()
+        return p.read_bytes()
+
+
+@pytest.mark.parametrize("suffix", [".asc", ".trc"])
+def test_truncated_or_corrupted_text_is_input_error_or_salvage(suffix, tmp_path):
+    """Random truncation and byte corruption: a one-line InputError naming the file, or frames whose counts
+    add up (salvage: with the damaged lines counted) — never another exception."""
+    hypothesis = pytest.importorskip("hypothesis")
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    seed = _seed_log(suffix)
+    p = tmp_path / f"f{suffix}"
+
+    @settings(max_examples=60, deadline=None, database=None, derandomize=True,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+    @given(st.integers(0, len(seed)), st.lists(st.tuples(st.integers(0, len(seed) - 1), st.integers(0, 255)),
+                                               max_size=8))
+    def prop(cut, flips):
+        b = bytearray(seed[:cut])
+        for at, v in flips:
+            if at < len(b):
+                b[at] = v
+        p.write_bytes(bytes(b))
+        for salvage in (False, True):
+            try:
+                fr, rep = read_frames(p, salvage=salvage)
+            except InputError as exc:
+                msg = str(exc)
+                assert "\n" not in msg and p.name in msg, msg
+                continue
+            assert rep["frames"] == len(fr) <= 60
+            assert int(fr.short.sum()) == rep["short_frames"]
+            assert not fr.data[np.arange(64)[None, :] >= fr.length[:, None].astype(np.int64)].any()
+            if not flips and cut == len(seed):
+                assert len(fr) > 40 and not rep["warnings"]
+
+    prop()
