@@ -15,6 +15,10 @@ of a multiplexed message are generated in a temp dir (nothing is committed).
 * peak RSS of streaming a 1 M and a 4 M-frame BLF through ``BlfFrames`` + decoding each
   batch (each in its own interpreter; flat = bounded batches), and of ``read_frames``
   (whole file in memory, for contrast).
+* ASC text (``--asc`` runs only this part): a 1 M-frame Vector ASC of the same frames read by
+  :class:`rigpipe.io.can.asc.AscFrames` / ``read_frames`` against python-can's ``ASCReader``
+  iteration and the python-can path rigpipe used before (target ≥ 10×); peak RSS of streaming
+  1 M and 4 M-frame ASC logs (+ decoding each batch) in their own interpreters.
 
 Prints a small table of ratios measured in this run.
 """
@@ -34,6 +38,7 @@ from rigpipe.io.can.blf_writer import BUNDLED_DBC, write_blf  # noqa: E402
 from rigpipe.io.can.database import CanDatabase, load_database  # noqa: E402
 from rigpipe.io.can.decode import decode_frames  # noqa: E402
 from rigpipe.io.can.frames import MAX_DATA, FrameArrays  # noqa: E402
+from rigpipe.io.can.asc import AscFrames  # noqa: E402
 from rigpipe.io.can.blf import BlfFrames  # noqa: E402
 from rigpipe.io.can.readers import assemble_frames, read_frames  # noqa: E402
 
@@ -126,6 +131,69 @@ def main() -> None:
             p.unlink()
         ok = min(r1[0] / r1[1], r2[0] / r2[1]) >= 20
         print(f"\ndecode target >= 20x: {'met' if ok else 'NOT met'}")
+        bench_asc(Path(d))
+
+
+def write_asc(p: Path, n: int) -> None:
+    """An n-frame ASC of the bundled rig database's frames (two buses, 250 µs apart), written in blocks."""
+    rig_db = CanDatabase([load_database(BUNDLED_DBC)], [BUNDLED_DBC])
+    rng = np.random.default_rng(2)
+    with open(p, "w") as f:
+        f.write("date Thu Jan 1 12:00:00.000 am 2026\nbase hex  timestamps absolute\ninternal events logged\n"
+                "// version 9.0.0\nBegin Triggerblock Thu Jan 1 12:00:00.000 am 2026\n   0.000000 Start of measurement\n")
+        for k in range(0, n, 250_000):
+            fr = make_frames(rig_db.databases[0], min(250_000, n - k), rng)
+            t = (k + np.arange(len(fr))) * 250e-6
+            f.writelines(f"{t[i]:11.6f} {1 + (i & 1)}  {fr.arbitration_id[i]:X}{'x' if fr.is_extended[i] else ''}"
+                         f"             Rx   d {fr.dlc[i]} {fr.data[i, :fr.length[i]].tobytes().hex(' ').upper()}\n"
+                         for i in range(len(fr)))
+        f.write("End TriggerBlock\n")
+
+
+def bench_asc(d: Path) -> None:
+    import can
+
+    p = d / "big.asc"
+    n = N
+    write_asc(p, n)
+
+    def timed(fn):
+        t = time.perf_counter()
+        got = fn()
+        assert got == n, got
+        return time.perf_counter() - t
+
+    def old_path():                # what read_frames did before for ASC: python-can iteration + assemble_frames
+        rows, datas = [], []
+        app, dapp = rows.append, datas.append
+        for m in can.ASCReader(str(p)):
+            app((m.timestamp, m.arbitration_id, m.is_extended_id, m.is_fd, m.is_remote_frame,
+                 m.is_error_frame, m.dlc, m.channel))
+            dapp(m.data)
+        return len(assemble_frames(rows, datas, ".asc", {}, 1, p)[0])
+
+    sum(len(b) for b in AscFrames(p, batch_frames=10))          # numba kernels compiled / loaded from cache
+    t_pc = timed(lambda: sum(1 for _ in can.ASCReader(str(p))))
+    t_old = timed(old_path)
+    t_st = min(timed(lambda: sum(len(b) for b in AscFrames(p))) for _ in range(2))
+    t_rd = timed(lambda: len(read_frames(p)[0]))
+    print(f"\nread a {n / 1e6:.0f} M-frame ASC ({p.stat().st_size / 1e6:.0f} MB): frames/s, ratio to python-can "
+          f"ASCReader iteration (target >= 10x)")
+    for label, tt in (("python-can ASCReader iteration", t_pc), ("python-can + assemble_frames (old)", t_old),
+                      ("AscFrames (streaming batches)", t_st), ("read_frames (one FrameArrays)", t_rd)):
+        print(f"  {label:36s} {tt:7.2f} s {n / tt / 1e3:8.0f} kframes/s  {t_pc / tt:6.1f}x")
+    print(f"ASC read target >= 10x python-can: {'met' if t_pc / t_st >= 10 else 'NOT met'} "
+          f"({t_pc / t_st:.1f}x streaming, {t_pc / t_rd:.1f}x read_frames)")
+    p.unlink()
+    print("peak RSS, streaming AscFrames + decoding each batch vs read_frames (whole file), own interpreter:")
+    for n in (1_000_000, 4_000_000):
+        q = d / f"rss{n}.asc"
+        write_asc(q, n)
+        s = _child(f"ascstream {q} {n}")
+        w = _child(f"whole {q} {n}")
+        print(f"  {n / 1e6:3.0f} M frames ({q.stat().st_size / 1e6:.0f} MB): streaming {s:6.0f} MB   "
+              f"read_frames {w:6.0f} MB")
+        q.unlink()
 
 
 def bench_read(blf: Path, n: int, r1) -> None:
@@ -194,9 +262,9 @@ def child(what: str, path: str, n: int) -> None:
             del f, raw
         p.write_bytes(blf_header(len(body), 144 + 48 * n, n, 1_767_225_600_000_000_000,
                                  1_767_225_600_000_000_000 + n * 250_000) + body)
-    elif what == "stream":
+    elif what in ("stream", "ascstream"):
         got = 0
-        for b in BlfFrames(p):
+        for b in (BlfFrames if what == "stream" else AscFrames)(p):
             res = decode_frames(b, rig_db)
             for dm in res.messages.values():
                 dm.signal(dm.decoder.message.signals[0].name)
@@ -213,5 +281,8 @@ def child(what: str, path: str, n: int) -> None:
 if __name__ == "__main__":
     if sys.argv[1:2] == ["--child"]:
         child(sys.argv[2], sys.argv[3], int(sys.argv[4]))
+    elif sys.argv[1:2] == ["--asc"]:
+        with tempfile.TemporaryDirectory() as tmp:
+            bench_asc(Path(tmp))
     else:
         main()
