@@ -163,18 +163,9 @@ def bench_asc(d: Path) -> None:
         assert got == n, got
         return time.perf_counter() - t
 
-    def old_path():                # what read_frames did before for ASC: python-can iteration + assemble_frames
-        rows, datas = [], []
-        app, dapp = rows.append, datas.append
-        for m in can.ASCReader(str(p)):
-            app((m.timestamp, m.arbitration_id, m.is_extended_id, m.is_fd, m.is_remote_frame,
-                 m.is_error_frame, m.dlc, m.channel))
-            dapp(m.data)
-        return len(assemble_frames(rows, datas, ".asc", {}, 1, p)[0])
-
     sum(len(b) for b in AscFrames(p, batch_frames=10))          # numba kernels compiled / loaded from cache
     t_pc = timed(lambda: sum(1 for _ in can.ASCReader(str(p))))
-    t_old = timed(old_path)
+    t_old = timed(lambda: old_path(can.ASCReader, p))
     t_st = min(timed(lambda: sum(len(b) for b in AscFrames(p))) for _ in range(2))
     t_rd = timed(lambda: len(read_frames(p)[0]))
     print(f"\nread a {n / 1e6:.0f} M-frame ASC ({p.stat().st_size / 1e6:.0f} MB): frames/s, ratio to python-can "
@@ -196,6 +187,17 @@ def bench_asc(d: Path) -> None:
         q.unlink()
 
 
+def old_path(reader_cls, path: Path) -> int:
+    """What read_frames did before (BLF, ASC): python-can iteration + assemble_frames; frames read."""
+    rows, datas = [], []
+    app, dapp = rows.append, datas.append
+    for m in reader_cls(str(path)):
+        app((m.timestamp, m.arbitration_id, m.is_extended_id, m.is_fd, m.is_remote_frame,
+             m.is_error_frame, m.dlc, m.channel))
+        dapp(m.data)
+    return len(assemble_frames(rows, datas, path.suffix, {}, 1, path)[0])
+
+
 def bench_read(blf: Path, n: int, r1) -> None:
     import can
 
@@ -208,17 +210,8 @@ def bench_read(blf: Path, n: int, r1) -> None:
         assert got == n, got
         return out
 
-    def old_path():                # what read_frames did before: python-can iteration + assemble_frames
-        rows, datas = [], []
-        app, dapp = rows.append, datas.append
-        for m in can.BLFReader(str(blf)):
-            app((m.timestamp, m.arbitration_id, m.is_extended_id, m.is_fd, m.is_remote_frame,
-                 m.is_error_frame, m.dlc, m.channel))
-            dapp(m.data)
-        return len(assemble_frames(rows, datas, ".blf", {}, 1, blf)[0])
-
     t_pc = best(lambda: sum(1 for _ in can.BLFReader(str(blf))), 1)
-    t_old = best(old_path, 1)
+    t_old = best(lambda: old_path(can.BLFReader, blf), 1)
     t_st = best(lambda: sum(len(b) for b in BlfFrames(blf)))
     t_rd = best(lambda: len(read_frames(blf)[0]))
     print(f"\nread a {n / 1e6:.0f} M-frame BLF ({blf.stat().st_size / 1e6:.0f} MB): frames/s, ratio to python-can "
