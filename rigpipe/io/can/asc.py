@@ -130,10 +130,14 @@ def _decimal(buf, a, b, digits, need_dot):
     """Decimal buf[a:b] in units of 10**-digits (half up beyond), exact int; -1 if not [0-9]+(.[0-9]+)."""
     i = a
     whole = 0
+    scale = 1
+    for _ in range(digits):
+        scale *= 10
+    limit = 9_000_000_000_000_000_000 // scale
     while i < b and 48 <= buf[i] <= 57:
         whole = whole * 10 + (buf[i] - 48)
         i += 1
-        if whole > 9_000_000_000 * 10 ** (9 - digits):
+        if whole > limit:
             return -1
     if i == a or (need_dot and (i >= b or buf[i] != 46)):
         return -1
@@ -154,7 +158,7 @@ def _decimal(buf, a, b, digits, need_dot):
         return -1
     for _ in range(nd, digits):
         frac *= 10
-    return whole * 10 ** digits + frac
+    return whole * scale + frac
 
 
 @njit(cache=True, nogil=True)
