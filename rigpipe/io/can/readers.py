@@ -1,8 +1,9 @@
 """CAN log readers: Vector ASC/BLF, PEAK TRC, candump ``.log``, python-can CSV, ASAM MF4.
 
 A BLF (``.blf``, ``.blf.gz``) is read by rigpipe's vectorised, streaming
-reader (:mod:`rigpipe.io.can.blf`, 10–20× python-can's ``BLFReader``); every
-other format through python-can's reader for it (the classes behind
+reader (:mod:`rigpipe.io.can.blf`, 10–20× python-can's ``BLFReader``), an ASC or
+TRC by the vectorised text readers (:mod:`rigpipe.io.can.asc`, :mod:`rigpipe.io.can.trc`);
+every other format through python-can's reader for it (the classes behind
 ``can.LogReader``; ``.gz`` variants through :mod:`gzip`, as ``can.LogReader``
 does). Either way the frames become a :class:`~rigpipe.io.can.frames.FrameArrays`,
 decoded with the rig's databases (:mod:`rigpipe.io.can.decode`) into
