@@ -226,7 +226,7 @@ def test_unknown_and_damaged_lines_named(tmp_path):
     assert len(fr) == 1 and rep["asc"]["lines"]["bad_frame"] == 1
     big = tmp_path / "id.asc"                      # an identifier beyond 29 bits
     big.write_text(head + "   1.000000 1  3FFFFFFFx   Rx   d 1 01\n")
-    with pytest.raises(InputError, match=r"id.asc:3: identifier 0x3FFFFFFF does not fit 29 bits"):
+    with pytest.raises(InputError, match=r"id.asc:3: frame 1: identifier 0x3FFFFFFF does not fit 29 bits"):
         read_frames(big)
 
 

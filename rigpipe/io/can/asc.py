@@ -41,6 +41,7 @@ from numba import njit
 from rigpipe.errors import InputError
 from rigpipe.io.can.blf import BATCH_FRAMES, BlfFrames, read_all
 from rigpipe.io.can.frames import FD_DLC_TO_LEN, MAX_DATA, FrameArrays
+from rigpipe.io.can.blf import MAX_CHANNEL
 from rigpipe.io.can.inflate import _Budget, _BoundedGzip, _GzipBroken
 
 #: bytes of text read per chunk (cut at the last newline)
@@ -387,7 +388,7 @@ class AscFrames(BlfFrames):
         self.first: dict[str, int] = {}
         self.bad_examples: list[str] = []
         self.mismatch = np.zeros(1, np.int64)
-        self.id_bad = 0
+        self._big_ids: dict[int, int] = {}
         self._tsum = 0
         try:
             with open(path, "rb") as raw:
@@ -413,7 +414,8 @@ class AscFrames(BlfFrames):
             cut = len(text) if eof else text.rfind(b"\n") + 1
             if cut == 0:
                 if len(text) > MAX_LINE:
-                    raise InputError(f"{path}: line {lineno + 1} is longer than {MAX_LINE} bytes (not an ASC log?)")
+                    raise InputError(f"{path}:{lineno + 1}: line longer than {MAX_LINE:,} bytes "
+                                     f"(not a {self.report['format'].upper()} log?)")
                 tail = text
                 continue
             body, tail = text[:cut], text[cut:]
@@ -464,20 +466,28 @@ class AscFrames(BlfFrames):
             t = np.cumsum(t) + self._tsum
             self._tsum = int(t[-1])
         i64 = ids[idx]
-        over = i64 > MAX_ID
         c = {"id": i64.astype(np.uint32), "ext": ext[idx].copy(), "fd": fd[idx].copy(), "rtr": rtr[idx].copy(),
              "err": err[idx].copy(), "dlc": dlc[idx].astype(np.int64), "length": length[idx].astype(np.int64),
              "data": data[idx].copy(), "channel": chan[idx].copy(),
-             "rel": t.astype(np.uint64), "time_ok": t < 9_200_000_000_000_000_000}
-        if over.any():
+             "rel": t.astype(np.uint64), "time_ok": t < 9_200_000_000_000_000_000, "_id": i64, "_line": line_no[idx]}
+        for key, col, limit, what in (("identifier_over_29_bits", "_id", MAX_ID, "identifier 0x{:X} does not fit 29 bits"),
+                                      ("bus_number_out_of_range", "channel", MAX_CHANNEL,
+                                       "bus (channel) {} is out of range 0.." + str(MAX_CHANNEL))):
+            over = c[col] > limit
+            if not over.any():         # the value as written (a huge one is held beside the slots)
+                continue
             i = int(np.flatnonzero(over)[0])
-            what = (f"{self.path}:{int(line_no[idx[i]])}: identifier 0x{int(i64[i]):X} does not fit 29 bits")
+            ln = int(c["_line"][i])
+            v = self._big_ids.get((col, ln), int(c[col][i]))
+            msg = f"{self.path}:{ln}: frame {self.n + i + 1}: " + what.format(v)
             if not self.salvage:
-                raise InputError(f"{what} (pass salvage=True / --salvage to drop such frames)")
-            self.dropped["identifier_over_29_bits"] = self.dropped.get("identifier_over_29_bits", 0) + int(over.sum())
-            self.dropped.setdefault("identifier_over_29_bits_example", what)
-            c = {key: v[~over] for key, v in c.items()}
+                raise InputError(f"{msg} (pass salvage=True / --salvage to drop such frames)")
+            self.dropped[key] = self.dropped.get(key, 0) + int(over.sum())
+            self.dropped.setdefault(key + "_example", msg)
+            c = {k2: v2[~over] for k2, v2 in c.items()}
             self.n += int(over.sum())
+        del c["_id"], c["_line"]
+        self._big_ids.clear()
         fr = self._batch_cols(c)
         if fr is not None:
             fr.meta = {"path": str(self.path), "format": self.report["format"]}
@@ -492,8 +502,7 @@ class AscFrames(BlfFrames):
 
     def _slow(self, line: str, lineno: int, j: int, cols) -> bool:
         """Classify a line the kernel did not take; parse it with python-can if it is a frame."""
-        if len(line) > MAX_LINE:
-            self._count("too_long", lineno, line)
+        if self._too_long(line, lineno):
             return False
         if not self.header_done:
             if m := re.match(r"date\s+\w+\s+(?P<d>.+)", line, re.I):
@@ -510,6 +519,7 @@ class AscFrames(BlfFrames):
             msg = self._python_can(line, lineno)
             if msg is None:
                 return False
+            self._hold_id(msg, lineno)
             _fill(cols, j, msg, _decimal_ns(line.split(None, 1)[0], 9), 1)
             return True
         for name, rx in _KINDS:
@@ -543,6 +553,25 @@ class AscFrames(BlfFrames):
         finally:
             lg.removeHandler(quiet)
             self.mismatch[0] += quiet.count
+
+    def _hold_id(self, msg, lineno: int) -> None:
+        """An identifier beyond int64 (python-can reads any length): kept for the message, clipped in the slot."""
+        if msg.arbitration_id > MAX_ID:
+            self._big_ids[("_id", lineno)] = int(msg.arbitration_id)
+            msg.arbitration_id = min(int(msg.arbitration_id), 1 << 62)
+        if msg.channel is not None and not 0 <= int(msg.channel) < MAX_CHANNEL:
+            self._big_ids[("channel", lineno)] = int(msg.channel) + (1 if self.report["format"] == "asc" else 0)
+            msg.channel = 1 << 40                  # beyond int16: flagged bus_number_out_of_range
+
+    def _too_long(self, line: str, lineno: int) -> bool:
+        """A line beyond MAX_LINE: InputError naming it, or with salvage counted (``too_long``)."""
+        if len(line) <= MAX_LINE:
+            return False
+        if not self.salvage:
+            raise InputError(f"{self.path}:{lineno}: line longer than {MAX_LINE:,} bytes "
+                             f"(pass salvage=True / --salvage to skip such lines)")
+        self._count("too_long", lineno, line)
+        return True
 
     def _bad_line(self, exc: Exception, lineno: int, line: str) -> None:
         """A frame line python-can cannot parse: InputError naming the line, or with salvage counted."""
@@ -579,10 +608,13 @@ def _decimal_ns(tok: str, digits: int) -> int:
     return int(a) * 10 ** digits + int((b + "0" * digits)[:digits])
 
 
+_T_LIMIT = 9_200_000_000_000_000_000
+
+
 def _fill(cols, j: int, msg, t: int, channel_base: int) -> None:
     """Slot ``j`` from a python-can message (a rare line parsed by python-can itself)."""
     t_ns, ids, ext, fd, rtr, err, dlc, length, data, chan = cols[4:]
-    t_ns[j] = t
+    t_ns[j] = min(t, _T_LIMIT)                   # beyond: flagged time_out_of_range by the batch checks
     ids[j] = msg.arbitration_id
     ext[j], fd[j], rtr[j], err[j] = msg.is_extended_id, msg.is_fd, msg.is_remote_frame, msg.is_error_frame
     dlc[j] = min(int(msg.dlc), 255)
@@ -590,7 +622,8 @@ def _fill(cols, j: int, msg, t: int, channel_base: int) -> None:
     data[j, :] = 0
     data[j, :n] = np.frombuffer(bytes(msg.data[:n]), np.uint8)
     length[j] = n
-    chan[j] = 0 if msg.channel is None else int(msg.channel) + channel_base
+    ch = 0 if msg.channel is None else int(msg.channel) + channel_base
+    chan[j] = ch if 0 <= ch < (1 << 40) else (1 << 40)      # beyond int16: flagged bus_number_out_of_range
 
 
 def _alloc(cap: int):

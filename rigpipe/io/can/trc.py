@@ -32,7 +32,7 @@ import numpy as np
 from numba import njit
 
 from rigpipe.errors import InputError
-from rigpipe.io.can.asc import (MAX_LINE, AscFrames, _FD_LEN, _decimal, _decimal_ns, _fill, _int, _next_line, _Quiet, _skip_ws,
+from rigpipe.io.can.asc import (AscFrames, _FD_LEN, _decimal, _decimal_ns, _fill, _int, _next_line, _Quiet, _skip_ws,
                                 _tok_end)
 from rigpipe.io.can.blf import read_all
 from rigpipe.io.can.frames import MAX_DATA, FrameArrays
@@ -221,8 +221,7 @@ class TrcFrames(AscFrames):
 
     def _slow(self, line: str, lineno: int, j: int, cols) -> bool:
         """A data line the kernel declined: python-can's own ``_parse_line`` decides."""
-        if len(line) > MAX_LINE:
-            self._count("too_long", lineno, line)
+        if self._too_long(line, lineno):
             return False
         import logging
 
@@ -247,6 +246,7 @@ class TrcFrames(AscFrames):
                 self._count(f"type_{ty}" if re.fullmatch(r"\w{1,8}", ty) else "unknown", lineno,
                             None if re.fullmatch(r"\w{1,8}", ty) else line)
             return False
+        self._hold_id(msg, lineno)
         tok = line.split()[int(self.layout[O]) if self.layout[O] >= 0 else 1]
         _fill(cols, j, msg, _decimal_ns(tok, 6), 0)
         return True
