@@ -1,8 +1,9 @@
 """CAN log readers: Vector ASC/BLF, PEAK TRC, candump ``.log``, python-can CSV, ASAM MF4.
 
 A BLF (``.blf``, ``.blf.gz``) is read by rigpipe's vectorised, streaming
-reader (:mod:`rigpipe.io.can.blf`, 10–20× python-can's ``BLFReader``); every
-other format through python-can's reader for it (the classes behind
+reader (:mod:`rigpipe.io.can.blf`, 10–20× python-can's ``BLFReader``), an ASC or
+TRC by the vectorised text readers (:mod:`rigpipe.io.can.asc`, :mod:`rigpipe.io.can.trc`);
+every other format through python-can's reader for it (the classes behind
 ``can.LogReader``; ``.gz`` variants through :mod:`gzip`, as ``can.LogReader``
 does). Either way the frames become a :class:`~rigpipe.io.can.frames.FrameArrays`,
 decoded with the rig's databases (:mod:`rigpipe.io.can.decode`) into
@@ -508,6 +509,14 @@ def read_frames(path: str | Path, *, salvage: bool = False,
     report: dict = {"format": key.lstrip("."), "warnings": []}
     if key == ".blf":        # the vectorised reader (rigpipe.io.can.blf), .blf.gz included
         return read_blf(path, salvage=salvage, progress=progress)
+    if key == ".asc":        # the vectorised text reader (rigpipe.io.can.asc), .asc.gz included
+        from rigpipe.io.can.asc import read_asc
+
+        return read_asc(path, salvage=salvage, progress=progress)
+    if key == ".trc":        # the vectorised text reader (rigpipe.io.can.trc), .trc.gz included
+        from rigpipe.io.can.trc import read_trc
+
+        return read_trc(path, salvage=salvage, progress=progress)
     try:
         reader = _open_python_can(path, key)
     except InputError:
@@ -650,19 +659,32 @@ class CanLogReader(Reader):
     #: most frames per decoded batch of a BLF (rigpipe.io.can.blf.BATCH_FRAMES)
     BATCH_FRAMES = BATCH_FRAMES
 
-    def _is_blf(self) -> bool:
-        return self.path.name.lower().endswith((".blf", ".blf.gz"))
+    def _stream_cls(self):
+        """The streaming batch reader for this log (BLF, ASC), or None (read whole by read_frames)."""
+        low = self.path.name.lower()
+        if low.endswith((".blf", ".blf.gz")):
+            return BlfFrames
+        if low.endswith((".asc", ".asc.gz")):
+            from rigpipe.io.can.asc import AscFrames
+
+            return AscFrames
+        if low.endswith((".trc", ".trc.gz")):
+            from rigpipe.io.can.trc import TrcFrames
+
+            return TrcFrames
+        return None
 
     def read(self, rig, *, salvage: bool = False, progress=None) -> ReadResult:
-        """Whole channels. A BLF is decoded batch by batch as it is read (the frames of the whole
+        """Whole channels. A BLF, ASC or TRC is decoded batch by batch as it is read (the frames of the whole
         file are never held, only the sensors' decoded samples); other formats through
         :func:`read_frames`."""
         from rigpipe.io.can.channels import CanDecodeStream, channels_from_frames
 
         kw = dict(source=str(self.path), rig_toml=self.read_rig_toml(), salvage=salvage)
-        if self._is_blf():
+        cls = self._stream_cls()
+        if cls is not None:
             stream = CanDecodeStream(rig, rig_dir=self.rig_toml_path().parent, report={})
-            frames = BlfFrames(self.path, salvage=salvage, progress=progress, batch_frames=self.BATCH_FRAMES)
+            frames = cls(self.path, salvage=salvage, progress=progress, batch_frames=self.BATCH_FRAMES)
             for batch in frames:
                 stream.feed(batch)
             return stream.channels(frames.report, **kw)
