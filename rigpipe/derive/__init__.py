@@ -392,8 +392,7 @@ def apply_chain(chain: ProcessingChain, time_s: np.ndarray, *, pinion_angle: np.
     bounds = np.cumsum([0] + lens)
     chunks = ({k: v[a:b] for k, v in out.items()} for a, b in zip(bounds[:-1], bounds[1:]))
     fin = _finish(ch, want, (zp, zg), fs, unsteady, chunks, lens, seg_angles, speed_range, ref_shaft, encoders,
-                  base_radii, te_mean, first, axb, nd, nts, float(out["time_s"][0]), sink=None,
-                  keep=True)
+                  base_radii, te_mean, first, axb, nd, nts, sink=None, keep=True)
     out = fin.pop("signals")
     seg_info = {"count": len(segs), "analysed": len(pieces), "analysed_s": float(sum(lens) / fs),
                 "lengths_s": [float(n / fs) for n in lens], "too_short": len(skipped),
@@ -542,15 +541,16 @@ def _not_derived_pairs(angles, base_radii, has_axial, nd) -> None:
 
 
 def _finish(ch, want, teeth, fs, unsteady, chunks, lens, seg_angles, speed_range, ref, encoders, base_radii,
-            te_mean, first, axb, nd, nts, trend_t0, *, sink=None, keep=False, marks=None) -> dict:
+            te_mean, first, axb, nd, nts, *, sink=None, keep=False, marks=None, scalars=None) -> dict:
     """Whole-record offsets and every metric, spectrum and trend from the blocks' rows in order
     (:mod:`rigpipe.derive.finish`). ``chunks`` yields dicts of columns; ``marks`` (optional) yields per
     chunk (new segment, last of its segment), default: one chunk per segment. ``sink(chunk)`` gets
-    each finished chunk (the writer of derived.parquet); ``keep``: return the signals too."""
+    each finished chunk (the writer of derived.parquet); ``keep``: return the signals too; ``scalars``:
+    {name: (times s, SI values)} of slow sensors for the trends' ``<name>_mean``."""
     from rigpipe.derive.finish import Finisher
 
     zp, zg = teeth
-    fin = Finisher(ch, want, teeth, fs, lens, seg_angles, speed_range, ref, {}, trend_t0)
+    fin = Finisher(ch, want, teeth, fs, lens, seg_angles, speed_range, ref, {})
     model = axb.model() if axb is not None else None
     if model is not None and model["why"]:
         nd["axial_long_m"] = model["why"]
@@ -615,7 +615,7 @@ def _finish(ch, want, teeth, fs, unsteady, chunks, lens, seg_angles, speed_range
         out = {k: np.concatenate([c[k] for c in kept]) if len(kept) > 1 else kept[0][k] for k in kept[0]}
     return {"signals": out, "spectra": _spectra_frame(frames), "signal_metrics": sig_metrics,
             "speed": speed_info, "stationary": stationary, "axial": axial_info, "duration_s": dur,
-            "trends": fin.trends.table()}
+            "trends": fin.trend_table(scalars)}
 
 
 def _metrics(ch, p_rpm, fin, seg_info, nd, nts, time_origin_ns, extra_metrics) -> dict:
@@ -1169,15 +1169,13 @@ def derive_store(store_path: str | Path, *, unsteady: str = "error", progress: C
     try:
         with disk():
             fin = _finish(ch, OUTPUTS, (zp, zg), fs, unsteady, chunks(), lens, seg_angles, speed_range, ref_shaft, encs,
-                          rb, te_mean, first, axb, nd, notes, float(g0 + plan[0][1] / fs), sink=sink, keep=keep,
-                          marks=marks)
+                          rb, te_mean, first, axb, nd, notes, sink=sink, keep=keep, marks=marks,
+                          scalars=_scalar_series(st, origin))
             if w2["w"] is not None:
                 w2["w"].close()
-        trends = fin.pop("trends")
-        from rigpipe.derive.finish import add_scalar_means, trends_summary
+        trends = fin["trends"]
+        from rigpipe.derive.finish import trends_summary
 
-        add_scalar_means(trends, _scalar_series(st, origin))
-        fin["trends"] = trends
         seg_info = {"count": len(seg_t), "analysed": len(lens), "analysed_s": float(n_total / fs),
                     "lengths_s": [float(n / fs) for n in lens], "too_short": len(skipped),
                     "too_short_s": float(sum(skipped)), "trim_s": float(ch.trim_s)}
