@@ -184,14 +184,19 @@ def test_trends_rows_follow_a_load_step(halves):
     assert col["last"] == pytest.approx(2 * truth, rel=0.02)
 
 
+# The child's own peak: VmHWM of its address space (reset by execve). NOT getrusage's ru_maxrss,
+# which Linux carries over execve from the forked parent, so that inside pytest it starts at
+# pytest's own RSS (larger after building the 32 s store: 8 s 360-545 MB, 32 s 490-727 MB, ratio
+# 1.33-1.37 on main, while a fresh interpreter peaked at 360 vs 343 MB). Signals are never kept in
+# memory (KEEP_SIGNALS_SAMPLES = 0): with the default 1 M grid samples the 8 s record (0.33 M)
+# would hold its signals and the 32 s one (1.28 M) would not, which hides growth.
 PEAK = r"""
-import resource, sys, json
-sys.path.insert(0, {here!r})
-from pathlib import Path
-import numpy as np
-from rigpipe.derive import derive_store
-derive_store(sys.argv[1], write=False, unsteady="bin", workers=1, block_s=0.5)
-print(json.dumps({{"rss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}}))
+import sys, json
+import rigpipe.derive as D
+D.KEEP_SIGNALS_SAMPLES = 0
+D.derive_store(sys.argv[1], write=False, unsteady="bin", workers=1, block_s=0.5)
+hwm = [ln for ln in open("/proc/self/status") if ln.startswith("VmHWM:")][0].split()[1]
+print(json.dumps({{"rss_kb": int(hwm)}}))
 """
 
 
@@ -238,7 +243,29 @@ def test_peak_memory_does_not_grow_with_length(tmp_path):
                            text=True, env=env, timeout=600)
         assert r.returncode == 0, r.stderr[-2000:]
         rss[sec] = json.loads(r.stdout.strip().splitlines()[-1])["rss_kb"]
-    # 4x the record: the whole-record derive grew 2.09x here (355 -> 741 MB); blocks of 0.5 s
-    # and 256 k-row Parquet batches: 358 -> 337 MB (0.94x). Bound: within 25 %.
+    # 4x the record: the whole-record derive grew 2.09x here (355 -> 741 MB, ru_maxrss by hand);
+    # blocks of 0.5 s, 256 k-row Parquet batches, 1 MB Welch batches, nothing kept: 287 -> 336 MB
+    # (1.17x; what the remaining 49 MB is was not traced). Bound: within 25 %.
     print("peak RSS kB", rss, "ratio", rss[32] / rss[8])
     assert rss[32] < 1.25 * rss[8], rss
+
+
+def test_trend_harmonic_exact_on_a_partly_covered_first_interval(tmp_path):
+    # --from off the interval lattice: the first 0.5 s interval holds only its last ~5 %, and the
+    # axial probe reads a 50 µm stand-off with a 3 µm line at the mesh phase (z_p × pinion angle,
+    # test_derive_store's generator). Truth: the generator's 3 µm, independent of derive. A Hann
+    # projection 2|Σ w·x·e^{-iφ}|/Σw (no mean in the model) reads this row tens of % off, the
+    # least-squares fit of mean + harmonics (rigpipe.signal.accumulate.Trends) exactly. 1 %: the
+    # chain's anti-alias filter at the 783 Hz mesh line and the 1 mV-class noise of the fit.
+    import pyarrow.parquet as pq
+
+    st, _ = make_store(tmp_path, dur=1.6)
+    r = derive_store(st.path, write=True, start_s=0.462, trend_interval_s=0.5)
+    tr = pq.read_table(st.path / "trends.parquet").to_pandas()
+    cover = (tr["t_end_s"][0] - tr["t_start_s"][0]) / 0.5
+    assert 0.03 < cover < 0.08 and tr["t_end_s"][0] == pytest.approx(0.5, abs=1e-9), cover
+    assert np.allclose(tr["t_end_s"][:-1].to_numpy(), tr["t_start_s"][1:].to_numpy(), atol=1e-9)  # rows meet
+    h1 = tr["axial_displacement_m_h1"].to_numpy()
+    assert h1[0] == pytest.approx(3e-6, rel=0.01), h1
+    assert h1[1:] == pytest.approx(3e-6, rel=0.01), h1
+    assert r.metrics["trends"]["rows"] == len(tr)

@@ -469,7 +469,11 @@ def test_accumulators_reproduce_derive_metrics_and_spectra(derived):
             o0, v0 = _spec(res, name, f"order_{s}")
             o, v = orders[s].result()
             np.testing.assert_array_equal(o, o0)
-            np.testing.assert_allclose(v, v0, rtol=RTOL, atol=0, err_msg=f"{name} order {s}")
+            # derive feeds the same OrderSpectrum other blocks, so its Welch windows are summed in
+            # other batches: float64 summation order, ~1e-16 of the largest term per bin. Near-empty
+            # bins (1e-13 of the peak) differ relatively by up to 1e-6 (9.6e-20 m measured when derive
+            # had its own code), so the absolute tolerance is tied to the peak: 1e-12 × max.
+            np.testing.assert_allclose(v, v0, rtol=RTOL, atol=1e-12 * np.max(v0), err_msg=f"{name} order {s}")
 
 
 def test_trends_partial_interval_with_a_static_value():

@@ -27,6 +27,9 @@ from rigpipe.signal.accumulate import (PSD, TSA, AmplitudeSpectrum, Moments, Ord
                                        speed_bin_edges)
 
 _TWO_PI = 2 * np.pi
+#: windows a Welch accumulator holds before one scipy call (per accumulator; a derive has one per
+#: signal × spectrum × shaft, so the 8 MB default would hold ~0.2 GB: docs/block-derive.md)
+BATCH_BYTES = 1e6
 
 TREND_DOC = ("one row per interval of trend_interval_s on a lattice from the recording start (t_start_s: first "
              "sample, t_end_s: last sample + one grid step, time_s: their centre, all s since time_origin_ns; "
@@ -178,17 +181,19 @@ class Finisher:
             for n in self.names:
                 if self.nper_err is None and "amplitude" in self.want:
                     self.amp[n] = AmplitudeSpectrum(self.fs, ch.resolution_hz, window=ch.spectrum_window,
-                                                    overlap=ch.overlap, segments=self.segments, name=n)
+                                                    overlap=ch.overlap, segments=self.segments, name=n,
+                                                    batch_bytes=BATCH_BYTES)
                     self.nper_keep = max(self.nper_keep, self.amp[n].needs_overlap_samples)
                 if self.nper_err is None and "psd" in self.want:
                     self.psd[n] = PSD(self.fs, ch.resolution_hz, window=ch.psd_window, overlap=ch.overlap,
-                                      segments=self.segments, name=n)
+                                      segments=self.segments, name=n, batch_bytes=BATCH_BYTES)
                     self.nper_keep = max(self.nper_keep, self.psd[n].needs_overlap_samples)
                 for s in self.shafts:
                     if "tsa" in self.want:
                         self.tsa[(n, s)] = TSA(self.spr[s], self.segments, name=n)
                     if "order" in self.want and isinstance(self.order_nper[s], int):
-                        self.order[(n, s)] = OrderSpectrum(self.spr[s], ch.order_resolution, self.segments, name=n)
+                        self.order[(n, s)] = OrderSpectrum(self.spr[s], ch.order_resolution, self.segments, name=n,
+                                                              batch_bytes=BATCH_BYTES)
         if new_segment:
             self._start_segment(chunk)
         t = chunk["time_s"]

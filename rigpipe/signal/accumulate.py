@@ -362,9 +362,10 @@ class AmplitudeSpectrum(Welch):
     √(2·P) of the Welch power spectrum)."""
 
     def __init__(self, fs: float, resolution_hz: float, *, window: str = "flattop", overlap: float = 0.5,
-                 average: str = "mean", segments=None, name: str = "signal", max_median_bytes: float = 256e6):
+                 average: str = "mean", segments=None, name: str = "signal", max_median_bytes: float = 256e6,
+                 batch_bytes: float = 8e6):
         super().__init__(fs, resolution_hz, window=window, overlap=overlap, average=average, scaling="spectrum",
-                         segments=segments, name=name, max_median_bytes=max_median_bytes)
+                         segments=segments, name=name, max_median_bytes=max_median_bytes, batch_bytes=batch_bytes)
 
     def result(self, *, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
         f, p = super().result(check=check)
@@ -375,9 +376,10 @@ class PSD(Welch):
     """Accumulating :func:`rigpipe.signal.spectra.psd` (Hann, one-sided density, unit²/Hz)."""
 
     def __init__(self, fs: float, resolution_hz: float, *, window: str = "hann", overlap: float = 0.5,
-                 average: str = "mean", segments=None, name: str = "signal", max_median_bytes: float = 256e6):
+                 average: str = "mean", segments=None, name: str = "signal", max_median_bytes: float = 256e6,
+                 batch_bytes: float = 8e6):
         super().__init__(fs, resolution_hz, window=window, overlap=overlap, average=average, scaling="density",
-                         segments=segments, name=name, max_median_bytes=max_median_bytes)
+                         segments=segments, name=name, max_median_bytes=max_median_bytes, batch_bytes=batch_bytes)
 
 
 def mesh_harmonics(amplitude: AmplitudeSpectrum, mesh_hz: float, n_harmonics: int, **kw) -> list[dict]:
@@ -568,17 +570,17 @@ class OrderSpectrum(_Revolutions):
     angle of its first sample) must be known before a later block of that segment is added.
 
     Blocks must overlap by ``needs_overlap_revolutions`` revolutions (+ 4 samples) beyond the
-    revolutions they own. Mean Welch averaging (order_spectrum's)."""
+    revolutions they own. Mean Welch averaging (order_spectrum's); ``batch_bytes`` as in :class:`Welch`."""
 
     def __init__(self, samples_per_rev: int, resolution_orders: float = 0.25, segments=None, *,
-                 window: str = "flattop", name: str = "signal"):
+                 window: str = "flattop", name: str = "signal", batch_bytes: float = 8e6):
         super().__init__(samples_per_rev, segments, name)
-        self.resolution_orders, self.window = float(resolution_orders), window
+        self.resolution_orders, self.window, self.batch_bytes = float(resolution_orders), window, batch_bytes
         self._welch: dict[int, Welch] = {}
 
     def _new_welch(self) -> Welch:
         return Welch(float(self.samples_per_rev), self.resolution_orders, window=self.window,
-                     scaling="spectrum", segments=None, name=self.name)
+                     scaling="spectrum", segments=None, name=self.name, batch_bytes=self.batch_bytes)
 
     @property
     def needs_overlap_revolutions(self) -> int:
