@@ -173,7 +173,7 @@ def test_cli_from_to_and_trends(halves, capsys):
 
 def test_trends_rows_follow_a_load_step(halves):
     # the trend of the accelerometer's mesh harmonic doubles at 1.1 s: what a run-in or a load
-    # change looks like over a long record (projection on the measured mesh phase, Hann-weighted)
+    # change looks like over a long record (Hann-weighted least-squares fit on the measured mesh phase)
     st, m = halves
     r = derive_store(st.path, write=False, trend_interval_s=0.25)
     rows = r.metrics["trends"]
